@@ -1,0 +1,7 @@
+"""``python -m geomark`` runs the ``geomark`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,37 @@
+"""Input validation shared by every module: one place, one style of message."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+
+
+def check_points(points, *, dim=3, min_points=1, name="points", error=InputError):
+    """Return ``points`` as a finite (n, dim) float64 array or raise ``error``.
+
+    Messages say what was expected and what was found, on one line.
+    """
+    try:
+        points = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise error(f"expected {name} as an (n, {dim}) number array, got {exc}") from None
+    if points.ndim != 2 or points.shape[1] != dim:
+        raise error(f"expected {name} as an (n, {dim}) array, got shape {points.shape}")
+    if len(points) < min_points:
+        raise error(f"expected at least {min_points} {name}, got {len(points)}")
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        raise error(
+            f"expected finite {name}, got {int(bad.sum())} of {len(points)} rows with NaN or inf"
+        )
+    return points
+
+
+def check_rng(rng):
+    """A :class:`numpy.random.Generator` from an int, a Generator or None."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if rng is None or isinstance(rng, (int, np.integer)):
+        return np.random.default_rng(rng)
+    raise InputError(f"expected rng as an int, a numpy Generator or None, got {type(rng).__name__}")

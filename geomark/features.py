@@ -1,0 +1,81 @@
+"""Segment-length features of thesis Table 3, from marker sets."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+from .markers import MarkerSet
+
+#: Feature names in the order of thesis Table 3 (DESIGN.md contract).
+FEATURE_NAMES = (
+    "left_shank",
+    "right_shank",
+    "left_thigh",
+    "right_thigh",
+    "left_lower_arm",
+    "right_lower_arm",
+    "left_upper_arm",
+    "right_upper_arm",
+    "shoulder_breadth",
+    "hip_breadth",
+    "hip_height",
+    "height",
+)
+
+#: The marker pair whose distance is each length feature.
+SEGMENTS = {
+    "left_shank": ("left_ankle", "left_knee"),
+    "right_shank": ("right_ankle", "right_knee"),
+    "left_thigh": ("left_knee", "left_hip"),
+    "right_thigh": ("right_knee", "right_hip"),
+    "left_lower_arm": ("left_wrist", "left_elbow"),
+    "right_lower_arm": ("right_wrist", "right_elbow"),
+    "left_upper_arm": ("left_elbow", "left_shoulder"),
+    "right_upper_arm": ("right_elbow", "right_shoulder"),
+    "shoulder_breadth": ("left_shoulder", "right_shoulder"),
+    "hip_breadth": ("left_hip", "right_hip"),
+}
+
+
+def segment_features(marker_sets, *, statures=None):
+    """The 12 features of thesis Table 3 for each marker set.
+
+    Parameters
+    ----------
+    marker_sets : MarkerSet or sequence of MarkerSet
+        Markers in mm. Heights are measured along the marker set's ``up``
+        direction above its floor, both read from ``frame`` (``frame["up"]``,
+        default +z, and ``frame["floor"]``, default 0 — the CAESAR frame).
+    statures : sequence of float, optional
+        Stature (floor to top of head) per marker set, mm. By default
+        ``frame["stature"]`` of each marker set.
+
+    Returns
+    -------
+    (k, 12) float
+        Columns in :data:`FEATURE_NAMES` order.
+    """
+    if isinstance(marker_sets, MarkerSet):
+        marker_sets = [marker_sets]
+    marker_sets = list(marker_sets)
+    if statures is None:
+        statures = [ms.frame.get("stature") for ms in marker_sets]
+    if len(statures) != len(marker_sets):
+        raise InputError(
+            f"expected one stature per marker set ({len(marker_sets)}), got {len(statures)}"
+        )
+    rows = []
+    for ms, stature in zip(marker_sets, statures):
+        if stature is None:
+            raise InputError(
+                f"expected a stature for the height feature of {ms.scan or 'a marker set'}, "
+                "got none: pass statures= or set frame['stature']"
+            )
+        up = np.asarray(ms.frame.get("up", (0.0, 0.0, 1.0)), dtype=np.float64)
+        up = up / np.linalg.norm(up)
+        floor = float(ms.frame.get("floor", 0.0))
+        lengths = [np.linalg.norm(ms[a] - ms[b]) for a, b in SEGMENTS.values()]
+        hip_height = np.mean([ms["left_hip"] @ up, ms["right_hip"] @ up]) - floor
+        rows.append([*lengths, hip_height, float(stature)])
+    return np.array(rows, dtype=np.float64).reshape(len(rows), len(FEATURE_NAMES))

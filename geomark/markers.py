@@ -1,0 +1,231 @@
+"""The 13 anthropometric markers and the :class:`MarkerSet` that holds them.
+
+This module owns the marker contract of DESIGN.md: the marker names, their
+order, and the marker JSON (``{"scan", "units", "method", "markers", "flags",
+"frame", "seconds"}``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+
+from .errors import InputError
+
+MARKER_NAMES = (
+    "head",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+)
+
+#: Flags a marker may carry (free-form strings are allowed; these are the ones
+#: geomark itself sets).
+FLAG_INFERRED = "inferred"  # not seen: placed from the other side or neighbours
+FLAG_OUTSIDE_HULL = "outside_hull"  # the 2-D estimate lies outside the alpha hull
+FLAG_DEPTH_FALLBACK = "depth_fallback"  # depth not measured near the marker
+FLAG_MISSING_LANDMARKS = "missing_landmarks"  # truth: a landmark it needs is absent
+
+
+@dataclasses.dataclass
+class MarkerSet:
+    """The 13 markers of one scan.
+
+    Parameters
+    ----------
+    markers : dict of str to (3,) float
+        Marker positions keyed by the names in :data:`MARKER_NAMES`. A marker
+        that could not be given at all is ``nan`` and flagged.
+    flags : dict of str to list of str
+        Per-marker flags (``inferred``, ``outside_hull``, ...).
+    units : str
+        Units of the coordinates, ``"mm"`` or ``"m"``.
+    method : str
+        Name of what produced the markers (``"maier2011"``, ``"truth"``, ...).
+    scan : str
+        Name of the scan (usually its file name).
+    frame : dict
+        How the markers relate to the scan (transform found by preprocessing).
+    seconds : float
+        Wall time spent producing the markers.
+    """
+
+    markers: dict
+    flags: dict = dataclasses.field(default_factory=dict)
+    units: str = "mm"
+    method: str = ""
+    scan: str = ""
+    frame: dict = dataclasses.field(default_factory=dict)
+    seconds: float = 0.0
+
+    def __post_init__(self):
+        unknown = set(self.markers) - set(MARKER_NAMES)
+        if unknown:
+            raise InputError(f"expected marker names from {MARKER_NAMES}, got {sorted(unknown)}")
+        markers = {}
+        for name in MARKER_NAMES:
+            value = self.markers.get(name, (np.nan, np.nan, np.nan))
+            value = np.asarray(value, dtype=np.float64)
+            if value.shape != (3,):
+                raise InputError(
+                    f"expected marker {name!r} as 3 coordinates, got shape {value.shape}"
+                )
+            markers[name] = value
+        self.markers = markers
+        self.flags = {name: list(self.flags.get(name, ())) for name in MARKER_NAMES}
+
+    @classmethod
+    def from_array(cls, array, **kwargs):
+        """Build from a (13, 3) array in :data:`MARKER_NAMES` order."""
+        array = np.asarray(array, dtype=np.float64)
+        if array.shape != (len(MARKER_NAMES), 3):
+            raise InputError(
+                f"expected a ({len(MARKER_NAMES)}, 3) marker array, got shape {array.shape}"
+            )
+        return cls(dict(zip(MARKER_NAMES, array)), **kwargs)
+
+    def to_array(self):
+        """(13, 3) float : the markers in :data:`MARKER_NAMES` order."""
+        return np.stack([self.markers[name] for name in MARKER_NAMES])
+
+    def __getitem__(self, name):
+        return self.markers[name]
+
+    def with_points(self, array, **changes):
+        """A copy whose markers are the rows of ``array`` (13, 3)."""
+        kwargs = dataclasses.asdict(self) | changes
+        kwargs["markers"] = dict(zip(MARKER_NAMES, np.asarray(array, dtype=np.float64)))
+        return MarkerSet(**kwargs)
+
+    def to_dict(self):
+        """The marker JSON of DESIGN.md as plain Python objects."""
+        return {
+            "scan": self.scan,
+            "units": self.units,
+            "method": self.method,
+            "markers": {
+                name: [_json_float(v) for v in self.markers[name]] for name in MARKER_NAMES
+            },
+            "flags": {name: list(self.flags[name]) for name in MARKER_NAMES},
+            "frame": _jsonable(self.frame),
+            "seconds": float(self.seconds),
+        }
+
+    def to_json(self, **kwargs):
+        """The marker JSON of DESIGN.md as a string."""
+        return json.dumps(self.to_dict(), **kwargs)
+
+    @classmethod
+    def from_dict(cls, data):
+        """Inverse of :meth:`to_dict`; raises :class:`InputError` when malformed."""
+        if not isinstance(data, dict) or not isinstance(data.get("markers"), dict):
+            raise InputError(
+                f"expected marker JSON with a 'markers' object, got {type(data).__name__}"
+                + (f" with keys {sorted(data)}" if isinstance(data, dict) else "")
+            )
+        missing = [name for name in MARKER_NAMES if name not in data["markers"]]
+        if missing:
+            raise InputError(f"expected all 13 markers in marker JSON, missing {missing}")
+        markers = {
+            name: [np.nan if v is None else float(v) for v in data["markers"][name]]
+            for name in MARKER_NAMES
+        }
+        return cls(
+            markers,
+            flags=data.get("flags", {}),
+            units=data.get("units", "mm"),
+            method=data.get("method", ""),
+            scan=data.get("scan", ""),
+            frame=data.get("frame", {}),
+            seconds=float(data.get("seconds", 0.0)),
+        )
+
+    @classmethod
+    def from_json(cls, text):
+        """Inverse of :meth:`to_json`."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"expected marker JSON, got unparsable text ({exc})") from None
+        return cls.from_dict(data)
+
+
+def _json_float(value):
+    # JSON has no NaN: a marker that could not be given at all is null.
+    value = float(value)
+    return value if np.isfinite(value) else None
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        return _json_float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def marker_depths(markers2d, points, *, radius=0.01, min_points=10):
+    """Depth of 2-D markers: mid-way between the body's front and back there.
+
+    The thesis works in the coronal plane only; geomark recovers the third
+    coordinate of each marker from the 3-D points whose coronal projection
+    lies within ``radius`` of the marker: half-way between the front-most
+    and back-most of them (2nd and 98th percentiles, so a stray point does
+    not move it). The search widens to 2 and 4 times ``radius`` before giving
+    up; then the mid-depth of the whole body section at the marker's height
+    is used, and the marker is reported as a fallback.
+
+    Parameters
+    ----------
+    markers2d : (m, 2) float
+        Markers in a coronal space (column 0 height, column 1 lateral).
+    points : (n, 3) float
+        Body points in the same space with their depth as column 2.
+    radius : float
+        Search radius in the units of ``points``.
+    min_points : int
+        Fewer points than this near a marker do not measure its depth.
+
+    Returns
+    -------
+    depth : (m,) float
+    fallback : (m,) bool
+        True where the depth was not measured near the marker.
+    """
+    markers2d = np.asarray(markers2d, dtype=np.float64).reshape(-1, 2)
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    order = np.argsort(points[:, 0], kind="stable")
+    heights = points[order, 0]
+    depth = np.zeros(len(markers2d))
+    fallback = np.zeros(len(markers2d), dtype=bool)
+    for i, (height, lateral) in enumerate(markers2d):
+        for r in (radius, 2 * radius, 4 * radius):
+            band = order[np.searchsorted(heights, height - r) : np.searchsorted(heights, height + r)]
+            near = band[np.hypot(points[band, 0] - height, points[band, 1] - lateral) < r]
+            if len(near) >= min_points:
+                break
+        else:
+            near, fallback[i] = band, True
+        if len(near):
+            front, back = np.percentile(points[near, 2], [2.0, 98.0])
+            depth[i] = (front + back) / 2
+    return depth, fallback

@@ -1,0 +1,119 @@
+import numpy as np
+import pytest
+from bodies import make_body
+from generic import rotation_z
+
+from geomark import NotAHumanScanError, Scan, prepare_scan
+from geomark.preprocess import (
+    density_outlier_mask,
+    detect_units,
+    statistical_outlier_mask,
+    voxel_downsample_mask,
+)
+
+
+@pytest.fixture(scope="module")
+def body():
+    return make_body(40_000, rng=0)
+
+
+@pytest.mark.parametrize(("scale", "units"), [(1.0, "mm"), (0.1, "cm"), (1e-3, "m")])
+def test_units_are_detected_from_the_stature(body, scale, units):
+    assert detect_units(body.points * scale) == units
+    prepared = prepare_scan(body.points * scale, rng=0)
+    assert prepared.units == units
+    assert prepared.stature == pytest.approx(body.stature, abs=5.0)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 35.0, 70.0, 180.0, -120.0])
+def test_orientation_about_the_vertical_is_found(body, yaw):
+    rot = rotation_z(yaw)
+    prepared = prepare_scan(body.points @ rot.T, rng=0)
+    # the CAESAR left axis, written in input coordinates, is the turned +x
+    np.testing.assert_allclose(prepared.frame.rotation[0], rot[:, 0], atol=0.05)
+    np.testing.assert_allclose(prepared.frame.up, [0, 0, 1], atol=1e-9)
+    assert prepared.confidence > 0.5
+
+
+@pytest.mark.parametrize(
+    "rot",
+    [
+        np.diag([1.0, -1.0, -1.0]),  # upside down
+        np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # lying on its back... or front
+        np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]]),  # lying on its side
+    ],
+)
+def test_any_orientation_is_normalised_and_inverted(body, rot):
+    points = body.points @ rot.T
+    prepared = prepare_scan(points, rng=0)
+    # rows of the rotation are the CAESAR axes in input coordinates: rot.T
+    np.testing.assert_allclose(prepared.frame.rotation, rot.T, atol=0.05)
+    # the frame maps the input to the prepared points and back exactly
+    np.testing.assert_allclose(
+        prepared.frame.to_input(prepared.frame.to_caesar(points)), points, atol=1e-9
+    )
+    truth_caesar = prepared.frame.to_caesar(body.truth.to_array() @ rot.T)
+    # feet on the floor (ankles ~ 7 cm up), subject's left at +x
+    assert 30 < truth_caesar[-1, 2] < 150
+    assert truth_caesar[1, 0] > 100 > -100 > truth_caesar[2, 0]
+
+
+def test_platform_is_removed_and_floor_is_its_top():
+    with_platform = make_body(40_000, platform=True, rng=1)
+    prepared = prepare_scan(with_platform.points, rng=0)
+    assert prepared.removed["platform"] >= (with_platform.parts == "platform").sum() * 0.95
+    assert abs(prepared.points[:, 2].min()) < 15.0
+    assert prepared.stature == pytest.approx(with_platform.stature, abs=5.0)
+
+
+def test_known_platform_height_cuts_below_it(body):
+    lifted = body.points + [0.0, 0.0, -996.0]
+    prepared = prepare_scan(lifted, remove_platform="north_america", rng=0)
+    assert prepared.stature == pytest.approx(body.stature, abs=5.0)
+    assert prepared.points[:, 2].min() >= 0.0
+
+
+def test_density_filter_agrees_with_open3d_statistical_filter():
+    noisy = make_body(60_000, noise=3.0, outliers=0.01, rng=2)
+    is_outlier = noisy.parts == "noise"
+    ours, reference = density_outlier_mask(noisy.points), statistical_outlier_mask(noisy.points)
+    # both keep the body and drop the stray returns far from it
+    assert ours[~is_outlier].mean() > 0.999 and reference[~is_outlier].mean() > 0.999
+    far = is_outlier & (np.abs(noisy.points[:, 1]) > 300)
+    assert (~ours[far]).mean() > 0.95 and (~reference[far]).mean() > 0.95
+    assert (ours == reference).mean() > 0.99
+
+
+def test_voxel_downsampling_keeps_one_real_point_per_voxel(body):
+    keep = voxel_downsample_mask(body.points, 20.0)
+    kept = body.points[keep]
+    cells = np.floor((kept - body.points.min(axis=0)) / 20.0)
+    assert len(np.unique(cells, axis=0)) == len(kept) < len(body.points)
+    all_cells = np.floor((body.points - body.points.min(axis=0)) / 20.0)
+    assert len(np.unique(all_cells, axis=0)) == len(kept)
+
+
+def test_preparation_is_deterministic(body):
+    points = make_body(20_000, platform=True, noise=2.0, rng=5).points
+    a, b = prepare_scan(points, rng=7), prepare_scan(points, rng=7)
+    np.testing.assert_array_equal(a.points, b.points)
+
+
+def test_scan_units_are_used(body):
+    prepared = prepare_scan(Scan(body.points / 10.0, units="cm"), rng=0)
+    assert prepared.units == "cm" and prepared.frame.scale == 10.0
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda r: r.uniform(-500, 500, size=(5000, 3)), "longer than it is broad"),
+        (lambda r: np.c_[r.uniform(0, [1700, 600], (5000, 2)), np.zeros(5000)], "depth"),
+        (lambda r: r.normal(size=(5000, 3)) * [1e-4, 1e-4, 1.7e-3], "0.8–2.5 m"),
+        (lambda r: r.normal(size=(500, 3)) * 500, "at least 1000"),
+    ],
+    ids=["cube", "plane", "kilometres", "too_few"],
+)
+def test_clouds_that_are_not_people_are_refused(make, match):
+    with pytest.raises(NotAHumanScanError, match=match):
+        prepare_scan(make(np.random.default_rng(0)))
