@@ -6,6 +6,7 @@ import numpy as np
 
 from .errors import InputError
 from .markers import MarkerSet
+from .preprocess import UNIT_SCALE
 
 #: Feature names in the order of thesis Table 3 (DESIGN.md contract).
 FEATURE_NAMES = (
@@ -54,7 +55,8 @@ def segment_features(marker_sets, *, statures=None):
     Returns
     -------
     (k, 12) float
-        Columns in :data:`FEATURE_NAMES` order.
+        mm, whatever the marker sets' units; columns in :data:`FEATURE_NAMES`
+        order. Heights, stature and floor are read in the marker set's units.
     """
     if isinstance(marker_sets, MarkerSet):
         marker_sets = [marker_sets]
@@ -67,6 +69,7 @@ def segment_features(marker_sets, *, statures=None):
         )
     rows = []
     for ms, stature in zip(marker_sets, statures):
+        to_mm = UNIT_SCALE[ms.units]
         if stature is None:
             raise InputError(
                 f"expected a stature for the height feature of {ms.scan or 'a marker set'}, "
@@ -77,5 +80,5 @@ def segment_features(marker_sets, *, statures=None):
         floor = float(ms.frame.get("floor", 0.0))
         lengths = [np.linalg.norm(ms[a] - ms[b]) for a, b in SEGMENTS.values()]
         hip_height = np.mean([ms["left_hip"] @ up, ms["right_hip"] @ up]) - floor
-        rows.append([*lengths, hip_height, float(stature)])
+        rows.append(to_mm * np.array([*lengths, hip_height, float(stature)]))
     return np.array(rows, dtype=np.float64).reshape(len(rows), len(FEATURE_NAMES))
