@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from ._validation import check_points, check_rng
 from .errors import InputError, NotAHumanScanError
@@ -364,13 +365,14 @@ def find_floor(points_mm, up, *, remove_platform="auto", scale=1.0, rng=None):
             "expected remove_platform 'auto', 'ransac', 'none', a height or a site name of "
             f"{sorted(SITE_PLATFORM_OFFSETS)}, got {remove_platform!r}"
         )
-    plane = _fit_floor_plane(points_mm, heights, up, low, rng=check_rng(rng))
-    if plane is None:
+    platform = _find_platform(points_mm, heights, up, low, rng=check_rng(rng))
+    if platform is None:
         if remove_platform == "ransac":
             raise NotAHumanScanError("expected a platform or floor plane at the feet, found none")
         return float(low), heights >= low, None
-    normal, floor = plane
-    heights = points_mm @ normal
+    normal, floor = platform
+    if normal is not None:
+        heights = points_mm @ normal
     # 12 mm: above the RANSAC band (8 mm) so the platform's surface noise goes too
     return floor, heights > floor + 12.0, normal
 
@@ -443,25 +445,86 @@ def _snap(direction, degrees):
     return direction / np.linalg.norm(direction)
 
 
-def _fit_floor_plane(points_mm, heights, up, low, *, rng):
-    """(normal, height) of a platform/floor plane at the feet, or None."""
-    band = heights < low + 150.0
-    if band.sum() < 200:
+def _find_platform(points_mm, heights, up, low, *, rng):
+    """(normal or None, top height) of a platform or floor under the feet, or None.
+
+    Planes are peeled off the lowest 15 cm by RANSAC, one at a time. A plane
+    belongs to the platform when it is a large face densely covered with
+    points: a platform's top or floor (horizontal) or its side walls (vertical,
+    which scanners looking from the side see best). A plane through the feet or
+    shanks meets them only in thin strips, so it is sparsely covered and stops
+    the search. The platform's top is the highest of its faces' tops; the
+    normal is that of a horizontal face, when one was found.
+    """
+    remaining = np.flatnonzero(heights < low + 150.0)
+    tops, top_normal = [], None
+    for _ in range(4):
+        if len(remaining) < 200:
+            break
+        model, inliers = ransac_plane(points_mm[remaining], threshold=8.0, rng=rng)
+        inliers = remaining[inliers]
+        normal = np.asarray(model[:3], dtype=np.float64)
+        normal /= np.linalg.norm(normal)
+        normal = normal if normal @ up >= 0 else -normal
+        tilt = np.degrees(np.arccos(min(1.0, abs(normal @ up))))
+        if not (tilt < 10.0 or tilt > 80.0) or not _is_platform_face(points_mm[inliers], normal):
+            break
+        if tilt < 10.0:
+            tops.append(float(np.median(points_mm[inliers] @ normal)))
+            top_normal = normal
+        else:
+            tops.append(float(np.percentile(heights[inliers], 99.0)))
+        remaining = np.setdiff1d(remaining, inliers, assume_unique=True)
+    if not tops:
         return None
-    o3d = _open3d()
-    o3d.utility.random.seed(int(rng.integers(2**31)))
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_mm[band]))
-    model, inliers = cloud.segment_plane(distance_threshold=8.0, ransac_n=3, num_iterations=300)
-    normal = np.asarray(model[:3], dtype=np.float64)
-    normal /= np.linalg.norm(normal)
-    if normal @ up < 0:
-        normal = -normal
-    # A platform is a large flat area square to the body's axis; the feet's sole
-    # rims alone are a small fraction of the band.
-    if np.degrees(np.arccos(min(1.0, normal @ up))) > 10.0 or len(inliers) < 0.3 * band.sum():
-        return None
-    floor = float(np.median(points_mm[band][np.asarray(inliers)] @ normal))
-    return normal, floor
+    return top_normal, max(tops)
+
+
+def ransac_plane(points, *, threshold, n_iter=300, rng=None):
+    """Plane through most points by RANSAC: ``(a, b, c, d)`` with ax+by+cz+d=0, inlier indices.
+
+    Vectorised over all candidate planes at once and seeded by ``rng``, so it
+    is deterministic (Open3D's ``segment_plane``, the reference the tests
+    compare with, runs its iterations in parallel threads and is not). The
+    winning plane is refitted to its inliers by least squares.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    rng = check_rng(rng)
+    triples = points[rng.integers(0, len(points), size=(n_iter, 3))]
+    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    norms = np.linalg.norm(normals, axis=1)
+    valid = norms > 1e-9
+    normals, triples = normals[valid] / norms[valid, None], triples[valid]
+    offsets = -np.einsum("ij,ij->i", normals, triples[:, 0])
+    counts = np.zeros(len(normals), dtype=np.int64)
+    for start in range(0, len(normals), 32):  # chunks keep the distance matrix small
+        dist = np.abs(points @ normals[start : start + 32].T + offsets[start : start + 32])
+        counts[start : start + 32] = (dist < threshold).sum(axis=0)
+    best = int(np.argmax(counts))
+    inliers = np.flatnonzero(np.abs(points @ normals[best] + offsets[best]) < threshold)
+    centre = points[inliers].mean(axis=0)
+    normal = np.linalg.svd(points[inliers] - centre, full_matrices=False)[2][-1]
+    inliers = np.flatnonzero(np.abs((points - centre) @ normal) < threshold)
+    return np.append(normal, -normal @ centre), inliers
+
+
+def _is_platform_face(points, normal, *, min_length=400.0, cell=20.0, min_cover=0.5):
+    """Whether plane inliers form a face at least ``min_length`` long, densely covered."""
+    if len(points) < 100:
+        return False
+    centred = points - points.mean(axis=0)
+    centred -= np.outer(centred @ normal, normal)
+    axes = np.linalg.eigh(np.cov(centred.T))[1][:, 1:]  # the two in-plane axes
+    coords = centred @ axes
+    extent = coords.max(axis=0) - coords.min(axis=0)
+    if extent.max() < min_length:
+        return False
+    # cover = occupied cells over the cells the face's convex hull spans (not
+    # its bounding box, which a square face turned 45° by PCA would half fill)
+    cells = np.floor((coords - coords.min(axis=0)) / cell).astype(np.int64)
+    occupied = len(np.unique(cells[:, 0] * (cells[:, 1].max() + 1) + cells[:, 1]))
+    spanned = ConvexHull(coords).volume / cell**2 + extent.sum() / cell
+    return occupied / spanned >= min_cover
 
 
 def _open3d():

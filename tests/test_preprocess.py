@@ -1,12 +1,16 @@
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 from bodies import make_body
 from generic import rotation_z
 
-from geomark import NotAHumanScanError, Scan, prepare_scan
+from geomark import NotAHumanScanError, Scan, prepare_scan, read_scan
 from geomark.preprocess import (
     density_outlier_mask,
     detect_units,
+    ransac_plane,
     statistical_outlier_mask,
     voxel_downsample_mask,
 )
@@ -117,3 +121,46 @@ def test_scan_units_are_used(body):
 def test_clouds_that_are_not_people_are_refused(make, match):
     with pytest.raises(NotAHumanScanError, match=match):
         prepare_scan(make(np.random.default_rng(0)))
+
+
+SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
+
+
+@pytest.mark.parametrize("stem", ["subject_000", "subject_002", "subject_004"])
+def test_shipped_scans_are_prepared(stem):
+    # subject_002 stands on a platform whose side walls the scanner sees
+    # better than its top; subject_004 lacks a hand
+    subject = json.loads((SAMPLES / f"{stem}.json").read_text())
+    prepared = prepare_scan(read_scan(SAMPLES / f"{stem}.ply"), rng=0)
+    np.testing.assert_allclose(prepared.frame.rotation, np.eye(3), atol=1e-9)
+    # the scanner sees little of the top of the head: up to ~15 mm short
+    assert -20.0 < prepared.stature - subject["stature"] < 5.0
+    assert prepared.points[:, 2].min() > -5.0
+    floor = subject["frame"].get("floor", 0.0)
+    assert prepared.frame.to_dict()["floor"] == pytest.approx(floor, abs=15.0)
+
+
+def test_ransac_plane_agrees_with_open3d_segment_plane():
+    import open3d as o3d
+
+    rng = np.random.default_rng(4)
+    normal = np.array([0.05, -0.03, 1.0]) / np.linalg.norm([0.05, -0.03, 1.0])
+    flat = rng.uniform(-400, 400, (3000, 2))
+    plane = np.c_[flat, -(normal[0] * flat[:, 0] + normal[1] * flat[:, 1]) / normal[2] + 25.0]
+    plane += rng.normal(scale=2.0, size=plane.shape)
+    clutter = rng.uniform([-400, -400, 30], [400, 400, 300], (2000, 3))
+    points = np.concatenate([plane, clutter])
+    ours, inliers = ransac_plane(points, threshold=8.0, rng=0)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    theirs, theirs_inliers = cloud.segment_plane(
+        distance_threshold=8.0, ransac_n=3, num_iterations=300
+    )
+    theirs = np.asarray(theirs) * np.sign(theirs[2])
+    ours = ours * np.sign(ours[2])
+    np.testing.assert_allclose(ours[:3], normal, atol=0.01)
+    np.testing.assert_allclose(ours[:3], theirs[:3], atol=0.01)
+    assert ours[3] == pytest.approx(theirs[3], abs=3.0)
+    assert abs(len(inliers) - len(theirs_inliers)) < 0.02 * len(plane)
+    assert (inliers < len(plane)).mean() > 0.95  # the inliers are the plane's points
+    again, _ = ransac_plane(points, threshold=8.0, rng=0)
+    np.testing.assert_array_equal(again * np.sign(again[2]), ours)
