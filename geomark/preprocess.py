@@ -26,9 +26,10 @@ STATURE_RANGE_MM = (800.0, 2500.0)
 
 #: Height of the standing surface below the scanner origin per CAESAR site, mm.
 #: DESIGN.md quotes thesis Table 8 as ≈ 992–1000 mm; the per-site split here is
-#: approximate and should be checked against the thesis table before being
-#: relied on for real CAESAR files.
-SITE_PLATFORM_OFFSETS = {"north_america": 996.0, "italy": 992.0, "netherlands": 1000.0}
+#: ASSUMED (not read from the table) and must be checked against the thesis
+#: before it is relied on for real CAESAR files. geomark.synth uses the same
+#: values, so synthetic scans and this option agree.
+SITE_PLATFORM_OFFSETS = {"north_america": 992.0, "italy": 1000.0, "netherlands": 996.0}
 
 #: Fewer points than this cannot describe a standing body well enough.
 MIN_POINTS = 1000

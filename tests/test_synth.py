@@ -1,0 +1,305 @@
+"""geomark.synth: the ANSUR II fit, landmarks, scanners, determinism, files.
+
+Needs the synth extra (torch, anny) and the ANSUR II table; the first test to
+build a body also builds anny's cache (about a minute on a clean machine).
+Tests that need ANSUR II fail, not skip, when it is absent.
+"""
+
+from __future__ import annotations
+
+import filecmp
+import json
+
+import anny  # noqa: F401  the synth extra, installed by `make test`: fail, don't skip, without it
+import numpy as np
+import pytest
+
+import geomark.synth as synth
+from geomark.errors import InputError
+from geomark.io import read_landmarks, read_scan
+from geomark.markers import MARKER_NAMES, MarkerSet
+from geomark.synth import ansur as ansur_module
+from geomark.synth import population
+from geomark.truth import truth_markers
+
+
+@pytest.fixture(scope="module")
+def ansur():
+    return synth.load_ansur()
+
+
+@pytest.fixture(scope="module")
+def subjects(ansur):
+    """A man and a woman, fully built (mesh, landmarks)."""
+    return [
+        synth.make_subject(11, site="north_america", male=True, ansur=ansur),
+        synth.make_subject(12, site="netherlands", male=False, ansur=ansur),
+    ]
+
+
+@pytest.fixture(scope="module")
+def fitted_population(ansur):
+    """80 fitted people (landmarks only): residuals, distributions, LDA."""
+    return population.population_features(80, 3, ansur=ansur)
+
+
+@pytest.fixture(scope="module")
+def scans(subjects):
+    man = subjects[0]
+    return {
+        "plain": synth.make_scan(man, rng=0),
+        "exact": synth.make_scan(man, rng=0, noise=0.0, dropout=0.0, patches=0),
+        "noisy": synth.make_scan(man, rng=0, noise=2.0, dropout=0.0, patches=0),
+        "platform": synth.make_scan(man, rng=0, platform=True, apply_offset=True),
+        "flash": synth.make_scan(man, rng=0, scanner="flash"),
+    }
+
+
+# --- ANSUR II and the population fit ----------------------------------------
+
+
+def test_ansur_table_is_the_public_release(ansur):
+    assert ansur.male.sum() == 4082 and (~ansur.male).sum() == 1986
+    # weightkg is in tenths of a kilogram: men average about 85 kg.
+    assert 80 < ansur.columns["mass"][ansur.male].mean() < 90
+
+
+def test_ansur_protocol_lda_matches_the_issue(ansur):
+    # The issue quotes 96.7 % for 12-feature LDA on ANSUR II.
+    accuracy = synth.lda_accuracy(ansur.protocol_features(), ansur.male, cv=None)
+    assert 0.955 < accuracy < 0.98
+
+
+def test_missing_ansur_fails_loudly(tmp_path):
+    with pytest.raises(InputError, match="ANSUR II"):
+        ansur_module.load_ansur(tmp_path)
+
+
+def test_fit_residuals_are_a_few_mm(fitted_population):
+    residuals = np.abs(fitted_population[3].residuals)
+    lengths, mass = residuals[:, :-1], residuals[:, -1]
+    assert np.median(lengths) < 1.0
+    assert np.all(np.percentile(lengths, 80, axis=0) < 5.0)
+    assert np.median(mass) < 2.0
+
+
+def test_fitted_bodies_keep_ansur_distributions(fitted_population):
+    features, ansur_features, male, _ = fitted_population
+    # Stature is fitted: same per-gender means and spreads as the people.
+    for group in (male, ~male):
+        assert abs(features[group, 11].mean() - ansur_features[group, 11].mean()) < 3.0
+        assert abs(features[group, 11].std() - ansur_features[group, 11].std()) < 3.0
+    # Lengths measured differently (joint centres vs ANSUR landmarks) still
+    # follow the people's own: strongly correlated, men longer than women.
+    for j in (0, 2, 4, 6, 8, 10):
+        assert np.corrcoef(features[:, j], ansur_features[:, j])[0, 1] > 0.9
+        assert features[male, j].mean() > features[~male, j].mean()
+
+
+def test_lda_on_synthetic_truth_is_within_two_points_of_ansur(fitted_population, ansur):
+    features, ansur_features, male, _ = fitted_population
+    synthetic = synth.lda_accuracy(features, male, cv=None)
+    same_people = synth.lda_accuracy(ansur_features, male, cv=None)
+    assert abs(synthetic - same_people) <= 0.02 + 1e-9
+    # and not trivially separable, as phenotype sampling alone would be
+    assert synthetic < 1.0
+
+
+def test_sites_shift_stature_in_thesis_order(ansur):
+    rng = np.random.default_rng(0)
+    means = {}
+    for site in synth.SITES:
+        people = [synth.draw_person(rng, site=site, male=True, ansur=ansur) for _ in range(400)]
+        means[site] = np.mean([p.measures["stature"] for p in people])
+    assert means["netherlands"] > means["north_america"] > means["italy"]
+    assert means["netherlands"] - means["north_america"] > 25
+
+
+# --- landmarks and truth markers --------------------------------------------
+
+
+def _occupied(subject, points):
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(subject.body.vertices.astype(np.float32)),
+        o3d.core.Tensor(subject.body.faces.astype(np.uint32)),
+    )
+    query = o3d.core.Tensor(np.asarray(points, dtype=np.float32))
+    return scene.compute_occupancy(query, nsamples=5).numpy() > 0.5
+
+
+@pytest.mark.parametrize("index", [0, 1])
+def test_landmarks_straddle_their_joints(subjects, index):
+    subject = subjects[index]
+    lm, joints = subject.landmarks, subject.body.joints
+    for side, prefix, sign in (("left", "Lt.", 1.0), ("right", "Rt.", -1.0)):
+        for joint, lateral, medial in (
+            ("ankle", "Lateral Malleolus", "Medial Malleolus"),
+            ("knee", "Femoral Lateral Epicn", "Femoral Medial Epicn"),
+            ("elbow", "Humeral Lateral Epicn", "Humeral Medial Epicn"),
+        ):
+            centre = joints[f"{side}_{joint}"]
+            outer, inner = lm[f"{prefix} {lateral}"], lm[f"{prefix} {medial}"]
+            assert sign * (outer[0] - centre[0]) > 10.0, (side, joint)
+            assert sign * (inner[0] - centre[0]) < -10.0, (side, joint)
+            assert np.linalg.norm((outer + inner) / 2 - centre) < 40.0, (side, joint)
+        # palms in: the radius (thumb side) is in front of the ulna
+        assert lm[f"{prefix} Radial Styloid"][1] < lm[f"{prefix} Ulnar Styloid"][1] - 10.0
+        assert lm[f"{prefix} Acromion"][2] > joints[f"{side}_shoulder"][2]
+    # the lateral malleolus sits lower than the medial one
+    assert lm["Lt. Lateral Malleolus"][2] < lm["Lt. Medial Malleolus"][2]
+
+
+@pytest.mark.parametrize("index", [0, 1])
+def test_truth_markers_are_inside_the_body(subjects, index):
+    subject = subjects[index]
+    truth = subject.truth()
+    assert _occupied(subject, truth.to_array()).all()
+    lm = subject.landmarks
+    for side, prefix, sign in (("left", "Lt.", 1.0), ("right", "Rt.", -1.0)):
+        hip = truth[f"{side}_hip"]
+        # inside the pelvis: below the ASIS, above the crotch, inside the ASIS
+        assert hip[2] < lm[f"{prefix} ASIS"][2]
+        assert hip[2] > subject.body.joints[f"{side}_knee"][2] + 200
+        assert 0 < sign * hip[0] < sign * lm[f"{prefix} ASIS"][0]
+        assert np.linalg.norm(hip - subject.body.joints[f"{side}_hip"]) < 110
+    assert truth["left_hip"][0] > truth["right_hip"][0]
+
+
+def test_pose_is_the_caesar_standing_pose(subjects):
+    for subject in subjects:
+        j, pose = subject.body.joints, subject.pose
+        feet = np.linalg.norm(j["left_ankle"][:2] - j["right_ankle"][:2])
+        assert 190 < feet < 410
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            arm = j[f"{side}_wrist"] - j[f"{side}_shoulder"]
+            angle = np.degrees(np.arctan2(sign * arm[0], -arm[2]))
+            assert 13 < angle < 37
+            # a straight arm: elbow close to the shoulder-wrist line
+            u = arm / np.linalg.norm(arm)
+            e = j[f"{side}_elbow"] - j[f"{side}_shoulder"]
+            assert np.linalg.norm(e - (e @ u) * u) < 25
+        assert 15 <= pose.arm_abduction[0] <= 35
+
+
+# --- scanners ---------------------------------------------------------------
+
+
+def _distance_to_mesh(subject, points):
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(subject.body.vertices.astype(np.float32)),
+        o3d.core.Tensor(subject.body.faces.astype(np.uint32)),
+    )
+    return scene.compute_distance(o3d.core.Tensor(points.astype(np.float32))).numpy()
+
+
+def test_wb4_point_count_and_frame(scans, subjects):
+    points = scans["plain"].points
+    assert 150_000 <= len(points) <= 300_000
+    assert points[:, 2].min() > -1.0
+    assert abs(points[:, 2].max() - subjects[0].body.stature) < 15
+
+
+def test_wb4_occludes_soles_and_crown_but_sees_the_chest(scans, subjects):
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    subject = subjects[0]
+    mesh = trimesh.Trimesh(subject.body.vertices, subject.body.faces, process=False)
+    centre, normal = mesh.triangles_center, mesh.face_normals
+    seen = cKDTree(scans["exact"].points).query(centre, distance_upper_bound=3.0)[0] < np.inf
+    sole = (normal[:, 2] < -0.95) & (centre[:, 2] < 5.0)
+    crown = (normal[:, 2] > 0.95) & (centre[:, 2] > subject.body.stature - 40)
+    chest = (normal[:, 1] < -0.95) & (np.abs(centre[:, 0]) < 100) & (centre[:, 2] > 1100)
+    assert sole.sum() > 20 and crown.sum() > 5 and chest.sum() > 100
+    assert seen[chest].mean() > 0.8
+    assert seen[sole].mean() < 0.5 * seen[chest].mean()
+    assert seen[crown].mean() < 0.5 * seen[chest].mean()
+
+
+def test_wb4_range_noise(scans, subjects):
+    exact = _distance_to_mesh(subjects[0], scans["exact"].points)
+    noisy = _distance_to_mesh(subjects[0], scans["noisy"].points)
+    assert np.percentile(exact, 99) < 0.05
+    assert 0.8 < np.sqrt(np.mean(noisy**2)) < 2.1
+
+
+def test_dropouts_and_missing_regions(subjects):
+    man = subjects[0]
+    full = synth.make_scan(man, rng=1, dropout=0.0, patches=0)
+    dropped = synth.make_scan(man, rng=1, dropout=0.1, patches=0, drop=("left_wrist",))
+    assert 0.8 * len(full.points) < len(dropped.points) < 0.93 * len(full.points)
+    near = np.linalg.norm(dropped.points - man.body.joints["left_wrist"], axis=1) < 100
+    assert not near.any()
+
+
+def test_platform_in_view_with_site_offset(scans, subjects):
+    points = scans["platform"].points
+    offset = synth.SITES[subjects[0].site]["scanner"]["platform_offset"]
+    assert scans["platform"].settings["platform_offset"] == offset
+    # the platform's sides reach below its top, which is the floor at -offset
+    assert points[:, 2].min() < -offset - 40
+    feet = points[np.abs(points[:, 2] + offset) < 60]
+    assert np.ptp(feet[:, 0]) > 800  # platform wider than the stance
+
+
+def test_flash_sees_the_front_only(scans):
+    flash, whole = scans["flash"].points, scans["plain"].points
+    assert len(flash) > 5000
+
+    def torso(points):
+        return points[(np.abs(points[:, 0]) < 100) & (points[:, 2] > 1000) & (points[:, 2] < 1400)]
+
+    back = np.percentile(torso(whole)[:, 1], 99)
+    front = np.percentile(torso(whole)[:, 1], 1)
+    assert torso(flash)[:, 1].max() < back - 50
+    assert torso(flash)[:, 1].min() < front + 10
+
+
+def test_unknown_scanner_settings_are_rejected(subjects):
+    with pytest.raises(ValueError, match="expected"):
+        synth.make_scan(subjects[0], resolution=3)
+    with pytest.raises(ValueError, match="expected scanner"):
+        synth.make_scan(subjects[0], scanner="lidar")
+
+
+# --- determinism and files --------------------------------------------------
+
+
+def test_make_subject_is_deterministic(subjects, ansur):
+    again = synth.make_subject(11, site="north_america", male=True, ansur=ansur)
+    np.testing.assert_array_equal(again.body.vertices, subjects[0].body.vertices)
+    assert again.ansur_subject_id == subjects[0].ansur_subject_id
+    other = synth.make_subject(13, site="north_america", male=True, ansur=ansur)
+    assert not np.array_equal(other.body.vertices, subjects[0].body.vertices)
+
+
+def test_generate_population_same_for_any_jobs(tmp_path):
+    serial = synth.generate_population(2, tmp_path / "a", seed=5, progress=False)
+    parallel = synth.generate_population(2, tmp_path / "b", seed=5, n_jobs=2, progress=False)
+    for a, b in zip(serial, parallel):
+        for kind in ("ply", "lnd", "json"):
+            assert filecmp.cmp(a[kind], b[kind], shallow=False), kind
+
+
+def test_files_round_trip(subjects, scans, tmp_path):
+    subject, scan = subjects[0], scans["platform"]
+    paths = synth.write_subject(subject, scan, tmp_path, stem="s")
+    read = read_scan(paths["ply"])
+    np.testing.assert_allclose(read.points, scan.points, atol=1e-3)
+    record = json.loads(paths["json"].read_text())
+    truth_json = MarkerSet.from_dict(record["truth"])
+    truth_lnd = truth_markers(read_landmarks(paths["lnd"]))
+    np.testing.assert_allclose(truth_lnd.to_array(), truth_json.to_array(), atol=0.01)
+    assert set(record["truth"]["markers"]) == set(MARKER_NAMES)
+    assert record["gender"] == "male" and record["site"] == subject.site
+    assert record["ansur_subject_id"] == subject.ansur_subject_id
+    assert record["scanner"]["platform_offset"] == scan.settings["platform_offset"]
+    # landmarks, markers and scan share the offset frame
+    assert record["frame"]["floor"] == -scan.settings["platform_offset"]
+    assert truth_json["left_ankle"][2] < -scan.settings["platform_offset"] + 150
