@@ -5,6 +5,7 @@
 ('head', 'left_shoulder', 'right_shoulder')
 """
 
+from .cluster import SOM1D
 from .errors import (
     GeomarkError,
     InputError,
@@ -13,6 +14,7 @@ from .errors import (
     NotAHumanScanError,
     ScanReadError,
 )
+from .estimate import METHODS, Maier2011, MarkerEstimator, estimate_markers
 from .features import FEATURE_NAMES, segment_features
 from .io import Landmarks, Scan, read_landmarks, read_markers, read_scan, write_markers
 from .markers import MARKER_NAMES, MarkerSet
@@ -24,6 +26,11 @@ __version__ = "0.1.0"
 __all__ = [
     "FEATURE_NAMES",
     "MARKER_NAMES",
+    "METHODS",
+    "SOM1D",
+    "Maier2011",
+    "MarkerEstimator",
+    "estimate_markers",
     "GeomarkError",
     "InputError",
     "LandmarkError",

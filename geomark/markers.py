@@ -183,16 +183,16 @@ def _jsonable(value):
     return value
 
 
-def marker_depths(markers2d, points, *, radius=0.01, min_points=10):
-    """Depth of 2-D markers: mid-way between the body's front and back there.
+def marker_depths(markers2d, points, *, radius=0.01, min_points=10, fractions=0.5):
+    """Depth of 2-D markers: between the body's front and back surfaces there.
 
     The thesis works in the coronal plane only; geomark recovers the third
     coordinate of each marker from the 3-D points whose coronal projection
-    lies within ``radius`` of the marker: half-way between the front-most
-    and back-most of them (2nd and 98th percentiles, so a stray point does
-    not move it). The search widens to 2 and 4 times ``radius`` before giving
-    up; then the mid-depth of the whole body section at the marker's height
-    is used, and the marker is reported as a fallback.
+    lies within ``radius`` of the marker: the given fraction of the way from
+    the front-most to the back-most of them (2nd and 98th percentiles, so a
+    stray point does not move it; 0.5 is mid-way). The search widens to 2 and
+    4 times ``radius`` before giving up; then the whole body section at the
+    marker's height is used, and the marker is reported as a fallback.
 
     Parameters
     ----------
@@ -204,6 +204,9 @@ def marker_depths(markers2d, points, *, radius=0.01, min_points=10):
         Search radius in the units of ``points``.
     min_points : int
         Fewer points than this near a marker do not measure its depth.
+    fractions : float or (m,) float
+        Where each marker lies from the front (0) to the back (1), in the
+        direction of increasing depth.
 
     Returns
     -------
@@ -215,11 +218,13 @@ def marker_depths(markers2d, points, *, radius=0.01, min_points=10):
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     order = np.argsort(points[:, 0], kind="stable")
     heights = points[order, 0]
+    fractions = np.broadcast_to(np.asarray(fractions, dtype=np.float64), (len(markers2d),))
     depth = np.zeros(len(markers2d))
     fallback = np.zeros(len(markers2d), dtype=bool)
     for i, (height, lateral) in enumerate(markers2d):
         for r in (radius, 2 * radius, 4 * radius):
-            band = order[np.searchsorted(heights, height - r) : np.searchsorted(heights, height + r)]
+            lo, hi = np.searchsorted(heights, [height - r, height + r])
+            band = order[lo:hi]
             near = band[np.hypot(points[band, 0] - height, points[band, 1] - lateral) < r]
             if len(near) >= min_points:
                 break
@@ -227,5 +232,5 @@ def marker_depths(markers2d, points, *, radius=0.01, min_points=10):
             near, fallback[i] = band, True
         if len(near):
             front, back = np.percentile(points[near, 2], [2.0, 98.0])
-            depth[i] = (front + back) / 2
+            depth[i] = front + fractions[i] * (back - front)
     return depth, fallback

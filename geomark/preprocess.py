@@ -239,7 +239,7 @@ def detect_units(points):
         When no unit makes the long axis a plausible stature (0.8–2.5 m): a
         scan in kilometres, a toy, a building.
     """
-    length = _principal_extents(check_points(points))[0]
+    length = _principal_extents(_every_kth(check_points(points)))[0]
     for units, scale in UNIT_SCALE.items():
         low, high = STATURE_RANGE_MM
         if low <= length * scale <= high:
@@ -257,6 +257,7 @@ def check_body_shape(points_mm):
     arms abducted 35° the span is under ~0.8 of the stature), and has depth
     (a plane has none).
     """
+    points_mm = _every_kth(points_mm)
     length, breadth, depth = _principal_extents(points_mm)
     low, high = STATURE_RANGE_MM
     if not low <= length <= high:
@@ -334,6 +335,7 @@ def find_up(points_mm):
     feet end is wide (two feet ~25 cm long, 20–40 cm apart), the head end a
     narrow cap.
     """
+    points_mm = _every_kth(points_mm, 50_000)
     centred = points_mm - points_mm.mean(axis=0)
     axis = np.linalg.eigh(np.cov(centred.T))[1][:, -1]
     h = centred @ axis
@@ -420,6 +422,15 @@ def _voxel_keys(points, size):
     return (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
 
 
+def _every_kth(points, target=20_000):
+    """A deterministic, evenly strided subsample of about ``target`` points.
+
+    The size and shape checks only need robust extents and spreads, which
+    20,000 points of a scan give to well under a millimetre.
+    """
+    return points[:: max(1, len(points) // target)]
+
+
 def _principal_extents(points):
     """Robust extents (99.8 % ranges) along the principal axes, longest first."""
     centred = points - points.mean(axis=0)
@@ -497,10 +508,10 @@ def ransac_plane(points, *, threshold, n_iter=300, rng=None):
     valid = norms > 1e-9
     normals, triples = normals[valid] / norms[valid, None], triples[valid]
     offsets = -np.einsum("ij,ij->i", normals, triples[:, 0])
-    counts = np.zeros(len(normals), dtype=np.int64)
-    for start in range(0, len(normals), 32):  # chunks keep the distance matrix small
-        dist = np.abs(points @ normals[start : start + 32].T + offsets[start : start + 32])
-        counts[start : start + 32] = (dist < threshold).sum(axis=0)
+    # candidates are scored on a sample: 4,000 points rank planes as well as
+    # 40,000 do (the winner's inliers are then taken from every point)
+    sample = points[rng.choice(len(points), size=min(len(points), 4000), replace=False)]
+    counts = (np.abs(sample @ normals.T + offsets) < threshold).sum(axis=0)
     best = int(np.argmax(counts))
     inliers = np.flatnonzero(np.abs(points @ normals[best] + offsets[best]) < threshold)
     centre = points[inliers].mean(axis=0)

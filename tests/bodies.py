@@ -19,6 +19,9 @@ import numpy as np
 
 from geomark.markers import MARKER_NAMES, MarkerSet
 
+#: Joint heights as fractions of stature.
+HIP_HEIGHT = 0.52
+KNEE_HEIGHT = 0.285
 #: Parts a sampled point can come from, per side where sided.
 _FOREARM_PARTS = {"left": ("left_forearm", "left_hand"), "right": ("right_forearm", "right_hand")}
 
@@ -129,15 +132,18 @@ def _joints(h, abduction, spread):
     joints = {"head": np.array([0.0, 0.0, 0.935 * h])}
     down_out = np.array([np.sin(abduction), 0.0, -np.cos(abduction)])
     for side, sign in (("left", 1.0), ("right", -1.0)):
-        hip = np.array([sign * 0.05 * h, 0.0, 0.49 * h])
+        hip = np.array([sign * 0.045 * h, 0.0, HIP_HEIGHT * h])
         ankle = np.array([sign * spread * h, 0.0, 0.043 * h])
         # the knee sits on the straight hip-ankle line (a straight leg)
-        t = (0.49 - 0.285) / (0.49 - 0.043)
+        t = (HIP_HEIGHT - KNEE_HEIGHT) / (HIP_HEIGHT - 0.043)
         knee = hip + t * (ankle - hip)
         shoulder = np.array([sign * 0.105 * h, 0.0, 0.80 * h])
         arm = down_out * np.array([sign, 1.0, 1.0])
-        elbow = shoulder + 0.186 * h * arm
-        wrist = elbow + 0.146 * h * arm
+        # shoulder marker to elbow to wrist as measured on geomark.synth
+        # subjects (the elbow 0.32 and the wrist 0.74 of the way to the
+        # fingertips, see geomark.label.refine)
+        elbow = shoulder + 0.131 * h * arm
+        wrist = elbow + 0.171 * h * arm
         joints |= {
             f"{side}_hip": hip,
             f"{side}_knee": knee,
@@ -154,7 +160,12 @@ def _primitives(h, j):
     """(name, kind, parameters) of the body's capsules and ellipsoids."""
     prims = [
         ("torso", "ellipsoid", (np.array([0.0, 0.0, 0.655 * h]), np.array([0.1, 0.07, 0.19]) * h)),
-        ("pelvis", "ellipsoid", (np.array([0.0, 0.0, 0.53 * h]), np.array([0.11, 0.08, 0.08]) * h)),
+        # the buttocks put the pelvis' bulk behind the hip joints (+y)
+        (
+            "pelvis",
+            "ellipsoid",
+            (np.array([0.0, 0.035, 0.54]) * h, np.array([0.11, 0.08, 0.08]) * h),
+        ),
         ("neck", "capsule", (np.array([0, 0, 0.80 * h]), np.array([0, 0, 0.88 * h]), 0.032 * h)),
         ("head", "ellipsoid", (np.array([0.0, 0.0, 0.935 * h]), np.array([0.05, 0.06, 0.065]) * h)),
         ("shoulders", "capsule", (j["right_shoulder"], j["left_shoulder"], 0.032 * h)),
@@ -162,12 +173,15 @@ def _primitives(h, j):
     for side in ("left", "right"):
         ankle = j[f"{side}_ankle"]
         prims += [
-            (f"{side}_thigh", "capsule", (j[f"{side}_hip"], j[f"{side}_knee"], 0.05 * h)),
+            (f"{side}_thigh", "capsule", (j[f"{side}_hip"], j[f"{side}_knee"], 0.042 * h)),
             (f"{side}_shank", "capsule", (j[f"{side}_knee"], ankle, 0.032 * h)),
             (
                 f"{side}_foot",
                 "ellipsoid",
-                (ankle + np.array([0.0, -0.045 * h, -0.018 * h]), np.array([0.025, 0.075, 0.025]) * h),
+                (
+                    ankle + np.array([0.0, -0.045 * h, -0.018 * h]),
+                    np.array([0.025, 0.075, 0.025]) * h,
+                ),
             ),
             (f"{side}_upper_arm", "capsule", (j[f"{side}_shoulder"], j[f"{side}_elbow"], 0.03 * h)),
             (f"{side}_forearm", "capsule", (j[f"{side}_elbow"], j[f"{side}_wrist"], 0.022 * h)),
@@ -183,7 +197,11 @@ def _sample_union(prims, n_points, rng):
     counts = rng.multinomial(int(2.0 * n_points), areas / areas.sum())
     points, parts = [], []
     for (name, kind, params), count in zip(prims, counts):
-        p = _sample_capsule(params, count, rng) if kind == "capsule" else _sample_ellipsoid(params, count, rng)
+        p = (
+            _sample_capsule(params, count, rng)
+            if kind == "capsule"
+            else _sample_ellipsoid(params, count, rng)
+        )
         inside = np.zeros(len(p), dtype=bool)
         for other, kind2, params2 in prims:
             if other != name:

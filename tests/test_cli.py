@@ -1,6 +1,8 @@
 import json
+from pathlib import Path
 
 import numpy as np
+import pytest
 from bodies import make_body
 from generic import constructed_landmarks, rotation_z, run_cli
 
@@ -34,3 +36,65 @@ def test_truth_prints_and_writes_marker_json(tmp_path):
 def test_usage_errors_exit_non_zero():
     proc = run_cli("no-such-command")
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
+
+
+SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
+
+
+def test_estimate_prints_marker_json_writes_files_and_compares_with_truth(tmp_path):
+    scan = SAMPLES / "subject_001.ply"
+    proc = run_cli(
+        "estimate",
+        scan,
+        "--truth",
+        SAMPLES / "subject_001.lnd",
+        "--out",
+        tmp_path / "m.json",
+        "--plot",
+        tmp_path / "stages.png",
+        check=True,
+    )
+    printed = json.loads(proc.stdout)
+    written = json.loads((tmp_path / "m.json").read_text())
+    assert {"scan", "units", "method", "markers", "flags", "frame", "seconds"} <= set(printed)
+    assert printed["markers"] == written["markers"] and printed["method"] == "maier2011"
+    assert printed["scan"] == "subject_001.ply" and printed["seconds"] > 0
+    truth = json.loads((SAMPLES / "subject_001.json").read_text())["truth"]["markers"]
+    for name in MARKER_NAMES:
+        error = np.linalg.norm(np.subtract(printed["markers"][name], truth[name]))
+        assert printed["errors_mm"][name] == pytest.approx(error, abs=0.06)
+    assert (tmp_path / "stages.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_estimate_table_and_same_seed_same_markers(tmp_path):
+    scan = SAMPLES / "subject_003.ply"
+    table = run_cli(
+        "estimate", scan, "--truth", SAMPLES / "subject_003.json", "--table", check=True
+    )
+    lines = table.stdout.splitlines()
+    assert lines[0].startswith("subject_003.ply: maier2011")
+    assert [line.split()[0] for line in lines[2:15]] == list(MARKER_NAMES)
+    assert lines[15].split()[0] == "mean" and float(lines[15].split()[1]) < 60.0
+    a = json.loads(run_cli("estimate", scan, "--rng", 5, check=True).stdout)
+    b = json.loads(run_cli("estimate", scan, "--rng", 5, check=True).stdout)
+    assert a["markers"] == b["markers"]
+
+
+def test_estimate_of_a_turned_scan_in_metres_comes_back_in_its_frame(tmp_path):
+    from geomark import read_scan
+
+    points = read_scan(SAMPLES / "subject_005.ply").points
+    turned = points @ rotation_z(120.0).T / 1000.0
+    path = write_ply(tmp_path / "turned.ply", turned, dtype=np.float64)
+    base = json.loads(run_cli("estimate", SAMPLES / "subject_005.ply", check=True).stdout)
+    moved = json.loads(run_cli("estimate", path, check=True).stdout)
+    assert moved["units"] == "m"
+    for name in MARKER_NAMES:
+        expected = rotation_z(120.0) @ np.array(base["markers"][name]) / 1000.0
+        # the same body seen turned: markers agree to a few mm in the input frame
+        assert np.linalg.norm(np.array(moved["markers"][name]) - expected) < 0.02, name
+
+
+def test_estimate_refuses_an_unknown_method():
+    proc = run_cli("estimate", SAMPLES / "subject_001.ply", "--method", "nope")
+    assert proc.returncode == 2 and "expected method one of" in proc.stderr

@@ -1,0 +1,45 @@
+"""Figures of the pipeline's stages (geomark.viz)."""
+
+import numpy as np
+import pytest
+from bodies import make_body
+
+from geomark.estimate import estimate_markers
+from geomark.viz import PANELS, plot_stages
+
+
+@pytest.fixture(scope="module")
+def stages_and_truth():
+    body = make_body(20_000, rng=2, missing=("right_forearm",))
+    _, stages = estimate_markers(body.points, rng=0, return_stages=True)
+    return stages, body.truth
+
+
+def test_plot_stages_draws_the_thesis_panels(stages_and_truth, tmp_path):
+    stages, truth = stages_and_truth
+    path = tmp_path / "stages.png"
+    fig = plot_stages(stages, truth=truth, path=path)
+    assert [ax.get_title() for ax in fig.axes] == list(PANELS)
+    assert "error vs truth: mean" in fig.get_suptitle()
+    assert path.stat().st_size > 10_000
+    with open(path, "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    markers_ax = fig.axes[-1]
+    labels = [t.get_text() for t in markers_ax.texts]
+    assert "left wrist" in labels and "head" in labels
+    legend = [t.get_text() for t in markers_ax.get_legend().get_texts()]
+    # a missing forearm gives inferred markers, and the truth is drawn too
+    assert {"estimated", "inferred", "truth"} <= set(legend)
+    # the truth lands near the estimate in the normalised plane
+    truth_line = next(line for line in markers_ax.lines if line.get_label() == "truth")
+    drawn = np.column_stack([truth_line.get_ydata(), truth_line.get_xdata()])
+    assert np.median(np.linalg.norm(drawn - stages["markers2d"], axis=1)) < 0.05
+
+
+def test_plot_stages_without_truth_or_path(stages_and_truth):
+    stages, _ = stages_and_truth
+    fig = plot_stages(stages)
+    legend = [t.get_text() for t in fig.axes[-1].get_legend().get_texts()]
+    assert "truth" not in legend
+    pruning_ax = fig.axes[2]
+    assert {"kept", "pruned"} <= {t.get_text() for t in pruning_ax.get_legend().get_texts()}
