@@ -292,17 +292,22 @@ def voxel_downsample_mask(points, voxel_size):
     return keep
 
 
-def density_outlier_mask(points, *, cell=20.0, min_neighbours=6):
+def density_outlier_mask(points, *, cell=None, min_neighbours=4):
     """(n,) bool : keep points with at least ``min_neighbours`` others near them.
 
     Neighbours are counted in the 3 × 3 × 3 block of ``cell``-mm voxels around
     each point's voxel: a vectorised radius-outlier filter. A body surface
-    sampled like a laser scan puts tens of points in every 20 mm voxel it
-    crosses, while stray returns sit alone in empty space. It gives the same
-    verdict on such outliers as Open3D's statistical filter
-    (:func:`statistical_outlier_mask`, the reference the tests compare with) in
-    a fraction of the time.
+    sampled like a laser scan puts several points in every voxel it crosses,
+    while stray returns sit alone in empty space. By default ``cell`` is three
+    times the scan's point spacing (within 10–40 mm), so a dense scan loses
+    strays down to ~2 cm from the skin and a sparse one keeps its surface.
+    It removes at least as many outliers as Open3D's statistical filter
+    (:func:`statistical_outlier_mask`, the reference the tests compare with),
+    in a fraction of the time.
     """
+    points = np.asarray(points, dtype=np.float64)
+    if cell is None:
+        cell = float(np.clip(3.0 * point_spacing(points), 10.0, 40.0))
     points = np.asarray(points, dtype=np.float64)
     cells = np.floor((points - points.min(axis=0)) / cell).astype(np.int64) + 1
     dims = cells.max(axis=0) + 2
@@ -316,6 +321,17 @@ def density_outlier_mask(points, *, cell=20.0, min_neighbours=6):
         at = np.minimum(at, len(occupied) - 1)
         total += np.where(occupied[at] == neighbour, counts[at], 0)
     return total[inverse] - 1 >= min_neighbours
+
+
+def point_spacing(points, *, cell=20.0):
+    """Typical distance between neighbouring points of a surface scan, mm.
+
+    A surface crossing a ``cell``-mm voxel holds about (cell / spacing)²
+    points, so the mean count per occupied voxel gives the spacing.
+    """
+    keys = _voxel_keys(np.asarray(points, dtype=np.float64), cell)
+    per_cell = len(keys) / len(np.unique(keys))
+    return cell / np.sqrt(per_cell)
 
 
 def statistical_outlier_mask(points, *, n_neighbors=16, std_ratio=3.0):

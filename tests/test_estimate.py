@@ -248,3 +248,34 @@ def test_a_sample_scan_against_its_landmark_truth():
     assert markers.scan == "subject_001.ply" and not any(markers.flags.values())
     assert np.all(errors < 60.0), dict(zip(MARKER_NAMES, errors.round(1)))
     assert errors.mean() < 30.0
+
+
+def test_a_noisy_sample_scan_with_outliers_keeps_its_silhouette_and_legs():
+    from geomark.io import read_scan
+
+    rng = np.random.default_rng(11)
+    points = read_scan(SAMPLES / "subject_003.ply").points
+    truth = MarkerSet.from_dict(json.loads((SAMPLES / "subject_003.json").read_text())["truth"])
+    lo, hi = points.min(axis=0) - 100.0, points.max(axis=0) + 100.0
+    strays = rng.uniform(lo, hi, (len(points) // 100, 3))
+    noisy = np.concatenate([points + rng.normal(scale=3.0, size=points.shape), strays])
+    _, clean = estimate_markers(points, rng=0, return_stages=True)
+    markers, stages = estimate_markers(noisy, rng=0, return_stages=True)
+    # the outlier filter keeps strays from pulling the hull away from the body
+    assert stages["prepared"].removed["outliers"] > 0.85 * len(strays)
+    changed = stages["hull"].symmetric_difference(clean["hull"]).area / clean["hull"].area
+    assert changed < 0.12
+    errors = dict(zip(MARKER_NAMES, marker_errors(markers, truth)))
+    # no worse than the thesis' mean errors on clean CAESAR scans (Table 9:
+    # hips 64–75 mm); the arms are left out: noise can close the gap between
+    # a near-vertical arm and the torso, a known weakness of the labelling
+    for name in (
+        "head",
+        "left_hip",
+        "right_hip",
+        "left_knee",
+        "right_knee",
+        "left_ankle",
+        "right_ankle",
+    ):
+        assert errors[name] < 75.0, (name, errors[name])
