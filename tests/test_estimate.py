@@ -279,3 +279,22 @@ def test_a_noisy_sample_scan_with_outliers_keeps_its_silhouette_and_legs():
         "right_ankle",
     ):
         assert errors[name] < 75.0, (name, errors[name])
+
+
+def test_an_arm_bridged_to_the_torso_takes_the_mirrored_shoulder():
+    # in this noise realisation the gap under subject_003's left arm closes:
+    # the arm's skeleton is only its forearm, and the climb to the shoulder
+    # starts outside the body; the shoulder then mirrors the right one
+    from geomark.io import read_scan
+
+    rng = np.random.default_rng(11)
+    points = read_scan(SAMPLES / "subject_003.ply").points
+    truth = MarkerSet.from_dict(json.loads((SAMPLES / "subject_003.json").read_text())["truth"])
+    lo, hi = points.min(axis=0) - 100.0, points.max(axis=0) + 100.0
+    noisy = points + rng.normal(scale=3.0, size=points.shape)
+    noisy = np.concatenate([noisy, rng.uniform(lo, hi, (len(points) // 100, 3))])
+    markers, stages = estimate_markers(noisy, rng=0, return_stages=True)
+    assert stages["parts"]["left_arm"][:, 0].max() < 0.6  # the bridged arm
+    errors = dict(zip(MARKER_NAMES, marker_errors(markers, truth)))
+    for joint in ("shoulder", "elbow", "wrist"):
+        assert errors[f"left_{joint}"] < 75.0, (joint, errors[f"left_{joint}"])

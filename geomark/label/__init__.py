@@ -149,6 +149,11 @@ def label_markers(
     return markers, flags, parts
 
 
+#: Largest height difference (normalised) accepted between a shoulder found by
+#: climbing a mirrored arm axis and the other, measured shoulder: ~35 mm.
+MAX_SHOULDER_DROP = 0.02
+
+
 def _arms(som_nodes, parts, hull, *, shoulder_rule, arm_rule, arm_extension):
     """Shoulders, elbows and wrists of the arms that were found."""
     lines = {side: parts[f"{side}_arm"] for side in ("left", "right") if f"{side}_arm" in parts}
@@ -182,9 +187,19 @@ def _arms(som_nodes, parts, hull, *, shoulder_rule, arm_rule, arm_extension):
             # from below the mirrored shoulder, to this side's shoulder top
             if side not in straight:
                 direction = axes[other][1] * [1.0, -1.0]
-                start = refine.mirror(shoulders[other], parts["midline"]) - 0.1 * direction
-                if shapely.contains_xy(hull, *start):
-                    shoulders[side] = rules.shoulder_from_hull(start, direction, hull)
+                mirrored = refine.mirror(shoulders[other], parts["midline"])
+                start = mirrored - 0.1 * direction
+                climbed = (
+                    rules.shoulder_from_hull(start, direction, hull)
+                    if shapely.contains_xy(hull, *start)
+                    else None
+                )
+                # when the gap under this arm is closed the climb can start
+                # outside the body or stop well below the shoulder; the
+                # mirrored shoulder is then the better guess (shoulders are
+                # level in CAESAR pose)
+                too_low = climbed is None or climbed[0] < mirrored[0] - MAX_SHOULDER_DROP
+                shoulders[side] = mirrored if too_low else climbed
     found = {f"{side}_shoulder": point for side, point in shoulders.items()}
     reaches = {
         side: rules.polyline_length(rules.arm_path(lines[side], shoulders[side]))
