@@ -303,3 +303,19 @@ def test_files_round_trip(subjects, scans, tmp_path):
     # landmarks, markers and scan share the offset frame
     assert record["frame"]["floor"] == -scan.settings["platform_offset"]
     assert truth_json["left_ankle"][2] < -scan.settings["platform_offset"] + 150
+
+
+def test_broad_shoulders_do_not_send_the_shoulders_to_the_head():
+    # subject 26 of `geomark synth --seed 2026`: a muscular man whose steep arm
+    # axes, followed up, leave the silhouette at the top of the head
+    from geomark.estimate import estimate_markers
+    from geomark.synth.generate import make_scan, make_subject
+
+    subject_seq, scan_seq = np.random.SeedSequence(2026, spawn_key=(26,)).spawn(2)
+    subject = make_subject(subject_seq, subject_id="synth_00026")
+    scan = make_scan(subject, scanner="wb4", rng=np.random.default_rng(scan_seq))
+    truth = truth_markers(subject.landmarks)
+    markers = estimate_markers(scan.points, rng=0)
+    for side in ("left", "right"):
+        error = np.linalg.norm(markers[f"{side}_shoulder"] - truth[f"{side}_shoulder"])
+        assert error < 60.0, (side, error)

@@ -149,6 +149,10 @@ def label_markers(
     return markers, flags, parts
 
 
+#: Highest a shoulder joint found along the arm's axis may lie (normalised
+#: height): the acromion is at ~0.82 of stature; higher is the neck or head.
+MAX_SHOULDER_HEIGHT = 0.86
+
 #: Largest height difference (normalised) accepted between a shoulder found by
 #: climbing a mirrored arm axis and the other, measured shoulder: ~35 mm.
 MAX_SHOULDER_DROP = 0.02
@@ -181,6 +185,19 @@ def _arms(som_nodes, parts, hull, *, shoulder_rule, arm_rule, arm_extension):
     elif hull is not None:
         for side in straight:
             shoulders[side] = rules.shoulder_from_hull(*axes[side], hull)
+            if shoulders[side] is None or shoulders[side][0] > MAX_SHOULDER_HEIGHT:
+                # a steep arm axis on broad, muscular shoulders runs on through
+                # the neck and leaves the silhouette at the head: take the
+                # shoulder from the body's width instead
+                sign = 1.0 if side == "left" else -1.0
+                shoulders[side] = rules.across_body(
+                    hull,
+                    rules.SHOULDER_HEIGHT,
+                    parts["midline"],
+                    sign,
+                    fraction=rules.SHOULDER_WIDTH_FRACTION,
+                )
+        shoulders = {side: point for side, point in shoulders.items() if point is not None}
         for side, other in (("left", "right"), ("right", "left")):
             # a stump, an arm that meets the torso low, or no arm at all: the
             # shoulders are symmetric, so climb the other arm's axis, mirrored,
