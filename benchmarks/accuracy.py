@@ -30,6 +30,7 @@ from geomark.errors import GeomarkError
 from geomark.estimate import METHODS, estimate_markers
 from geomark.evaluate import error_table, format_error_table
 from geomark.markers import MARKER_NAMES, MarkerSet
+from geomark.preprocess import UNIT_SCALE
 from geomark.project import to_normalised
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,8 +90,7 @@ def procedural_scans(n, rng):
 def truth_heights(truth, stages):
     """(13,) float : normalised height of each truth marker in a scan's frame."""
     prepared, frame = stages["prepared"], stages["frame"]
-    scale = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
-    in_input_units = truth.to_array() * scale[truth.units] / scale[prepared.units]
+    in_input_units = truth.to_array() * UNIT_SCALE[truth.units] / UNIT_SCALE[prepared.units]
     return to_normalised(prepared.frame.to_caesar(in_input_units), frame)[:, 0]
 
 

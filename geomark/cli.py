@@ -137,7 +137,7 @@ def _estimate(args):
     from .io import read_scan, write_markers
 
     scan = read_scan(args.scan, units=args.units)
-    truth = _read_truth(args.truth, units=None) if args.truth else None
+    truth = _read_truth(args.truth) if args.truth else None
     started = time.perf_counter()
     markers, stages = estimate_markers(scan, method=args.method, rng=args.rng, return_stages=True)
     markers.seconds = time.perf_counter() - started
@@ -149,9 +149,9 @@ def _estimate(args):
         plot_stages(stages, truth=truth, path=args.plot)
     errors = None
     if truth is not None:
-        scale = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
-        est_mm = markers.to_array() * scale[markers.units]
-        errors = np.linalg.norm(est_mm - truth.to_array() * scale[truth.units], axis=1)
+        from .evaluate import marker_errors
+
+        errors = marker_errors(markers, truth)
     if args.table:
         _print_table(markers, errors)
         if args.plot:
@@ -163,7 +163,7 @@ def _estimate(args):
     print(json.dumps(data, indent=2))
 
 
-def _read_truth(path, *, units):
+def _read_truth(path):
     from .io import read_json, read_landmarks
     from .truth import truth_markers
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from .errors import InputError
 from .markers import MARKER_NAMES
+from .preprocess import UNIT_SCALE
 
 #: Mean marker error of maier2011 per joint, mm (thesis Table 9; where the
 #: two sides differ the range is given).
@@ -24,7 +25,6 @@ THESIS_TABLE9 = {
     "ankle": "37–40",
     "all": "36.5",
 }
-_MM_PER_UNIT = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 
 
 def marker_errors(estimated, truth):
@@ -112,6 +112,6 @@ def _row(name, errors):
 
 
 def _mm_per_unit(units):
-    if units not in _MM_PER_UNIT:
+    if units not in UNIT_SCALE:
         raise InputError(f"expected units 'mm', 'cm' or 'm', got {units!r}")
-    return _MM_PER_UNIT[units]
+    return UNIT_SCALE[units]

@@ -35,7 +35,6 @@ MARKER_NAMES = (
 FLAG_INFERRED = "inferred"  # not seen: placed from the other side or neighbours
 FLAG_OUTSIDE_HULL = "outside_hull"  # the 2-D estimate lies outside the alpha hull
 FLAG_DEPTH_FALLBACK = "depth_fallback"  # depth not measured near the marker
-FLAG_MISSING_LANDMARKS = "missing_landmarks"  # truth: a landmark it needs is absent
 
 
 @dataclasses.dataclass
@@ -101,12 +100,6 @@ class MarkerSet:
 
     def __getitem__(self, name):
         return self.markers[name]
-
-    def with_points(self, array, **changes):
-        """A copy whose markers are the rows of ``array`` (13, 3)."""
-        kwargs = dataclasses.asdict(self) | changes
-        kwargs["markers"] = dict(zip(MARKER_NAMES, np.asarray(array, dtype=np.float64)))
-        return MarkerSet(**kwargs)
 
     def to_dict(self):
         """The marker JSON of DESIGN.md as plain Python objects."""

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from geomark.truth import required_landmarks
+
+#: The shipped sample subjects (scan, landmarks, truth JSON).
+SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
 
 #: A constructed landmark set (mm, CAESAR frame) whose truth markers are known
 #: by hand from the definitions in DESIGN.md.

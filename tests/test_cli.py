@@ -1,10 +1,9 @@
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 from bodies import make_body
-from generic import constructed_landmarks, rotation_z, run_cli
+from generic import SAMPLES, constructed_landmarks, rotation_z, run_cli
 
 from geomark import MARKER_NAMES
 from geomark.io import write_landmarks, write_ply
@@ -38,7 +37,6 @@ def test_usage_errors_exit_non_zero():
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
 
 
-SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
 
 
 def test_estimate_prints_marker_json_writes_files_and_compares_with_truth(tmp_path):

@@ -1,12 +1,12 @@
 """The maier2011 pipeline end to end on the procedural body and a sample (geomark.estimate)."""
 
 import json
-from pathlib import Path
 
 import bodies
 import numpy as np
 import pytest
 from bodies import make_body
+from generic import SAMPLES
 from sklearn.base import clone
 
 from geomark.errors import InputError, NotAHumanScanError
@@ -234,7 +234,6 @@ def test_arms_against_the_torso_still_give_shoulders():
         assert FLAG_INFERRED in markers.flags[f"{side}_wrist"]
 
 
-SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
 
 
 def test_a_sample_scan_against_its_landmark_truth():
@@ -298,3 +297,18 @@ def test_an_arm_bridged_to_the_torso_takes_the_mirrored_shoulder():
     errors = dict(zip(MARKER_NAMES, marker_errors(markers, truth)))
     for joint in ("shoulder", "elbow", "wrist"):
         assert errors[f"left_{joint}"] < 75.0, (joint, errors[f"left_{joint}"])
+
+
+def test_function_and_estimator_share_their_defaults():
+    import inspect
+
+    from geomark.estimate import maier2011
+
+    defaults = {
+        name: p.default
+        for name, p in inspect.signature(maier2011).parameters.items()
+        if p.default is not inspect.Parameter.empty
+    }
+    params = Maier2011().get_params()
+    params["rng"] = params.pop("random_state")
+    assert defaults == params

@@ -1,10 +1,9 @@
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 from bodies import make_body
-from generic import rotation_z
+from generic import SAMPLES, rotation_z
 
 from geomark import NotAHumanScanError, Scan, prepare_scan, read_scan
 from geomark.preprocess import (
@@ -123,7 +122,6 @@ def test_clouds_that_are_not_people_are_refused(make, match):
         prepare_scan(make(np.random.default_rng(0)))
 
 
-SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
 
 
 @pytest.mark.parametrize("stem", ["subject_000", "subject_002", "subject_004"])

@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from generic import SAMPLES
 from scipy.spatial import cKDTree
 
 from geomark.io import read_landmarks, read_scan
 from geomark.markers import MARKER_NAMES, MarkerSet
 from geomark.truth import truth_markers
 
-SAMPLES = Path(__file__).resolve().parents[1] / "data_samples"
 STEMS = [f"subject_{i:03d}" for i in range(6)]
 
 
