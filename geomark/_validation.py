@@ -12,6 +12,8 @@ def check_points(points, *, dim=3, min_points=1, name="points", error=InputError
 
     Messages say what was expected and what was found, on one line.
     """
+    if np.iscomplexobj(points):
+        raise error(f"expected {name} as real numbers, got complex values")
     try:
         points = np.asarray(points, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -29,9 +31,26 @@ def check_points(points, *, dim=3, min_points=1, name="points", error=InputError
 
 
 def check_rng(rng):
-    """A :class:`numpy.random.Generator` from an int, a Generator or None."""
+    """A :class:`numpy.random.Generator` from ``rng``: the one way geomark reads a seed.
+
+    Accepts None, a non-negative int, a Generator (returned as it is), or a
+    legacy :class:`numpy.random.RandomState` (what scikit-learn's
+    ``check_random_state`` hands estimators), which yields a seed.
+
+    >>> int(check_rng(0).integers(1000)) == int(check_rng(0).integers(1000))
+    True
+    """
     if isinstance(rng, np.random.Generator):
         return rng
-    if rng is None or isinstance(rng, (int, np.integer)):
-        return np.random.default_rng(rng)
-    raise InputError(f"expected rng as an int, a numpy Generator or None, got {type(rng).__name__}")
+    if rng is None:
+        return np.random.default_rng()
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, (bool, np.bool_)):
+        if rng < 0:
+            raise InputError(f"expected rng as a non-negative int seed, got {rng}")
+        return np.random.default_rng(int(rng))
+    if isinstance(rng, np.random.RandomState):
+        return np.random.default_rng(rng.randint(2**31 - 1))
+    raise InputError(
+        "expected rng as a non-negative int, a numpy Generator, a RandomState or None, "
+        f"got {type(rng).__name__}"
+    )

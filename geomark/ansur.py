@@ -1,9 +1,11 @@
 """ANSUR II: the real adults the synthetic population is fitted to, and the
 "ANSUR protocol" for the 12 segment features of thesis Table 3.
 
-ANSUR II (U.S. Army, 2012; 4,082 men and 1,986 women) is read from
-``$GEOMARK_ANSUR_DIR`` or else ``<repo>/../shared/data/ansur2``: two latin-1
-CSV files, lengths in mm, ``weightkg`` in tenths of a kilogram.
+ANSUR II (U.S. Army, 2012; 4,082 men and 1,986 women) ships inside geomark
+as package data (``geomark/data/ansur2/``, gzip-compressed latin-1 CSV files:
+lengths in mm, ``weightkg`` in tenths of a kilogram; provenance in the README
+beside them). ``$GEOMARK_ANSUR_DIR`` or ``load_ansur(directory)`` points at
+other copies of the same two tables (plain or gzipped).
 
 The ANSUR protocol
 ------------------
@@ -36,12 +38,14 @@ from __future__ import annotations
 import csv
 import dataclasses
 import functools
+import gzip
+import importlib.resources
 import os
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from .errors import InputError
 
 ANSUR_ENV = "GEOMARK_ANSUR_DIR"
 
@@ -118,12 +122,11 @@ class Ansur:
 
 
 def ansur_dir():
-    """Directory of the ANSUR II CSV files (``$GEOMARK_ANSUR_DIR`` or ``<repo>/../shared/...``)."""
+    """Directory of the ANSUR II tables: ``$GEOMARK_ANSUR_DIR`` or geomark's own copy."""
     env = os.environ.get(ANSUR_ENV)
     if env:
         return Path(env)
-    repo = Path(__file__).resolve().parents[2]
-    return repo.parent / "shared" / "data" / "ansur2"
+    return Path(str(importlib.resources.files("geomark") / "data" / "ansur2"))
 
 
 @functools.lru_cache(maxsize=2)
@@ -147,13 +150,7 @@ def load_ansur(directory=None):
     directory = Path(directory) if directory is not None else ansur_dir()
     rows = []
     for sex in ("MALE", "FEMALE"):
-        path = directory / f"ANSUR_II_{sex}_Public.csv"
-        if not path.is_file():
-            raise InputError(
-                f"expected the ANSUR II table at {path} (set {ANSUR_ENV}), got no such file"
-            )
-        with open(path, encoding="latin-1", newline="") as f:
-            rows.extend(csv.DictReader(f))
+        rows.extend(_read_table(directory, f"ANSUR_II_{sex}_Public.csv"))
     numeric = [k for k, v in rows[0].items() if _is_number(v) and k not in ("SubjectId",)]
     columns = {k: np.array([float(r[k]) for r in rows]) for k in numeric}
     columns["mass"] = columns["weightkg"] / 10.0
@@ -189,8 +186,7 @@ def lda_accuracy(features, male, *, cv=10, rng=0):
     left = right) are dropped first: LDA's decision is the same and no
     collinearity warning is raised.
     """
-    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
-    from sklearn.model_selection import StratifiedKFold, cross_val_score
+    from .classify import cross_validated
 
     features = np.asarray(features, dtype=np.float64)
     male = np.asarray(male, dtype=bool)
@@ -203,12 +199,20 @@ def lda_accuracy(features, male, *, cv=10, rng=0):
         for j in range(features.shape[1])
         if not any(np.array_equal(features[:, j], features[:, i]) for i in range(j))
     ]
-    features = features[:, keep]
-    if cv is None:
-        return float(LinearDiscriminantAnalysis().fit(features, male).score(features, male))
-    seed = int(np.random.default_rng(rng).integers(2**31))
-    folds = StratifiedKFold(n_splits=cv, shuffle=True, random_state=seed)
-    return float(cross_val_score(LinearDiscriminantAnalysis(), features, male, cv=folds).mean())
+    result = cross_validated(features[:, keep], male, cv=cv or 10, rng=rng)
+    return result["resubstitution" if cv is None else "kfold"]
+
+
+def _read_table(directory, name):
+    """Rows of one ANSUR II table, from ``name`` or ``name.gz`` in ``directory``."""
+    for path, opener in ((directory / name, open), (directory / f"{name}.gz", gzip.open)):
+        if path.is_file():
+            with opener(path, "rt", encoding="latin-1", newline="") as f:
+                return list(csv.DictReader(f))
+    raise InputError(
+        f"expected the ANSUR II table {name} (or {name}.gz) in {directory} "
+        f"(set {ANSUR_ENV}), got no such file"
+    )
 
 
 def _is_number(text):
