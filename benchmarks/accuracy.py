@@ -8,9 +8,9 @@ MarkerSet dict under ``"truth"`` or ``"truth_markers"``, or the file itself
 being marker JSON) or, failing that, computed from ``NAME.lnd`` landmarks by
 :func:`geomark.truth.truth_markers`.
 
-Without ``--data`` (or with ``--procedural N``) it runs on N procedural test
-bodies (tests/bodies.py) of varied stature, arm abduction and leg spread,
-whose joint centres are known exactly.
+Without ``--data`` (or with ``--procedural N``) it runs on N procedural
+bodies (:mod:`geomark.synth.procedural`: ANSUR II adults' proportions, varied
+arm abduction and leg spread) whose joint centres are known exactly.
 
 Run: ``.venv/bin/python benchmarks/accuracy.py --data DIR [--out FILE.md]
 [--rng N] [--n-runs R] [--limit K]``.
@@ -30,10 +30,10 @@ from geomark.errors import GeomarkError
 from geomark.estimate import METHODS, estimate_markers
 from geomark.evaluate import error_table, format_error_table
 from geomark.markers import MARKER_NAMES, MarkerSet
-from geomark.preprocess import UNIT_SCALE
 from geomark.project import to_normalised
+from geomark.synth.procedural import make_body
+from geomark.units import UNIT_SCALE
 
-ROOT = Path(__file__).resolve().parents[1]
 #: Keys under which a synth JSON may hold the truth MarkerSet dict.
 TRUTH_KEYS = ("truth", "truth_markers", "markers_truth")
 
@@ -72,14 +72,10 @@ def scans_from_directory(data, limit):
 
 def procedural_scans(n, rng):
     """(name, points, truth) for ``n`` varied procedural bodies."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    from bodies import make_body
-
     rng = np.random.default_rng(rng)
     for i in range(n):
         body = make_body(
             250_000,
-            stature=rng.uniform(1500, 1950),
             arm_abduction=rng.uniform(15, 35),
             leg_spread=rng.uniform(0.07, 0.11),
             rng=rng,
@@ -89,7 +85,7 @@ def procedural_scans(n, rng):
 
 def truth_heights(truth, stages):
     """(13,) float : normalised height of each truth marker in a scan's frame."""
-    prepared, frame = stages["prepared"], stages["frame"]
+    prepared, frame = stages.prepared, stages.frame
     in_input_units = truth.to_array() * UNIT_SCALE[truth.units] / UNIT_SCALE[prepared.units]
     return to_normalised(prepared.frame.to_caesar(in_input_units), frame)[:, 0]
 
@@ -142,7 +138,7 @@ def main(argv=None):
     if not estimated:
         raise SystemExit("no scan could be evaluated: " + "; ".join(failed))
     table = error_table(estimated, truths)
-    source = args.data or f"{args.procedural} procedural bodies (tests/bodies.py)"
+    source = args.data or f"{args.procedural} procedural bodies (geomark.synth.procedural)"
     title = (
         f"maier2011 marker error, {len(estimated)} scans from {source}; "
         f"method {args.method}, rng={args.rng}, n_runs={args.n_runs}"

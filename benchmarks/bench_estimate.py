@@ -2,7 +2,7 @@
 
 Issue 4 target: median <= 0.5 s on one core of this machine, peak memory
 <= 1 GB. The scan is data_samples/subject_002.ply (248,614 points) when present,
-else the procedural test body (tests/bodies.py) sampled at 250 k points; the
+else the procedural body (geomark.synth.procedural) sampled at 250 k points; the
 defaults and the exact alpha hull are timed side by side. Prints
 min/median/max wall time over the repeats, the median of every stage, and the
 peak memory: traced Python/numpy allocations of one extra run (tracemalloc)
@@ -24,7 +24,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import resource  # noqa: E402
 import statistics  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -32,6 +31,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from geomark.estimate import estimate_markers  # noqa: E402
+from geomark.synth.procedural import make_body  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,9 +54,6 @@ def load_scan(path, n_points):
     if path is not None:
         scan = read_scan(path)
         return scan, f"{path} ({len(scan):,} points)"
-    sys.path.insert(0, str(ROOT / "tests"))
-    from bodies import make_body
-
     body = make_body(n_points, rng=0)
     return body.points, f"procedural body, {len(body.points):,} points"
 
@@ -80,7 +77,7 @@ def main(argv=None):
             start = time.perf_counter()
             _, st = estimate_markers(scan, rng=run, return_stages=True, **params)
             totals[name].append(time.perf_counter() - start)
-            stages[name].append(st["seconds"])
+            stages[name].append(st.seconds)
 
     for name in CONFIGS:
         t = totals[name]

@@ -11,7 +11,7 @@ import numpy as np
 
 from .errors import InputError
 from .markers import MARKER_NAMES
-from .preprocess import UNIT_SCALE
+from .units import mm_per_unit
 
 #: Mean marker error of maier2011 per joint, mm (thesis Table 9; where the
 #: two sides differ the range is given).
@@ -41,8 +41,8 @@ def marker_errors(estimated, truth):
         In :data:`~geomark.markers.MARKER_NAMES` order; ``nan`` where either
         marker is missing.
     """
-    a = estimated.to_array() * _mm_per_unit(estimated.units)
-    b = truth.to_array() * _mm_per_unit(truth.units)
+    a = estimated.to_array() * mm_per_unit(estimated.units)
+    b = truth.to_array() * mm_per_unit(truth.units)
     return np.linalg.norm(a - b, axis=1)
 
 
@@ -109,9 +109,3 @@ def _row(name, errors):
         "n": int(len(errors)),
         "thesis": THESIS_TABLE9[joint],
     }
-
-
-def _mm_per_unit(units):
-    if units not in UNIT_SCALE:
-        raise InputError(f"expected units 'mm', 'cm' or 'm', got {units!r}")
-    return UNIT_SCALE[units]

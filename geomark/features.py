@@ -6,7 +6,7 @@ import numpy as np
 
 from .errors import InputError
 from .markers import MarkerSet
-from .preprocess import UNIT_SCALE
+from .units import mm_per_unit
 
 #: Feature names in the order of thesis Table 3 (DESIGN.md contract).
 FEATURE_NAMES = (
@@ -45,12 +45,14 @@ def segment_features(marker_sets, *, statures=None):
     Parameters
     ----------
     marker_sets : MarkerSet or sequence of MarkerSet
-        Markers in mm. Heights are measured along the marker set's ``up``
+        Markers in any of geomark's units. Heights are measured along the marker set's ``up``
         direction above its floor, both read from ``frame`` (``frame["up"]``,
         default +z, and ``frame["floor"]``, default 0 — the CAESAR frame).
     statures : sequence of float, optional
-        Stature (floor to top of head) per marker set, mm. By default
-        ``frame["stature"]`` of each marker set.
+        Stature (floor to top of head) per marker set, > 0, in its units. By
+        default ``frame["stature"]`` of each marker set (an estimate from
+        :func:`geomark.estimate_markers` carries the stature and floor it was
+        measured with).
 
     Returns
     -------
@@ -61,19 +63,28 @@ def segment_features(marker_sets, *, statures=None):
     if isinstance(marker_sets, MarkerSet):
         marker_sets = [marker_sets]
     marker_sets = list(marker_sets)
-    if statures is None:
-        statures = [ms.frame.get("stature") for ms in marker_sets]
+    strangers = sorted({type(ms).__name__ for ms in marker_sets if not isinstance(ms, MarkerSet)})
+    if strangers:
+        raise InputError(f"expected MarkerSet objects, got {', '.join(strangers)}")
+    statures = [ms.frame.get("stature") for ms in marker_sets] if statures is None else statures
+    if isinstance(statures, (str, bytes)) or not hasattr(statures, "__len__"):
+        raise InputError(f"expected statures as a sequence, got {type(statures).__name__}")
     if len(statures) != len(marker_sets):
         raise InputError(
             f"expected one stature per marker set ({len(marker_sets)}), got {len(statures)}"
         )
     rows = []
     for ms, stature in zip(marker_sets, statures):
-        to_mm = UNIT_SCALE[ms.units]
+        to_mm = mm_per_unit(ms.units)
         if stature is None:
             raise InputError(
                 f"expected a stature for the height feature of {ms.scan or 'a marker set'}, "
                 "got none: pass statures= or set frame['stature']"
+            )
+        if not _is_positive(stature):
+            raise InputError(
+                f"expected the stature of {ms.scan or 'a marker set'} as a number > 0, "
+                f"got {stature!r}"
             )
         up = np.asarray(ms.frame.get("up", (0.0, 0.0, 1.0)), dtype=np.float64)
         up = up / np.linalg.norm(up)
@@ -82,3 +93,11 @@ def segment_features(marker_sets, *, statures=None):
         hip_height = np.mean([ms["left_hip"] @ up, ms["right_hip"] @ up]) - floor
         rows.append(to_mm * np.array([*lengths, hip_height, float(stature)]))
     return np.array(rows, dtype=np.float64).reshape(len(rows), len(FEATURE_NAMES))
+
+
+def _is_positive(value):
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return False
+    return value > 0 and np.isfinite(value)

@@ -1,8 +1,11 @@
-"""The 13 anthropometric markers and the :class:`MarkerSet` that holds them.
+"""The 13 anthropometric markers, the :class:`MarkerSet` that holds them, and
+their lift from the coronal plane back to 3-D.
 
 This module owns the marker contract of DESIGN.md: the marker names, their
-order, and the marker JSON (``{"scan", "units", "method", "markers", "flags",
-"frame", "seconds"}``).
+order, the sides and twins of the sided markers, and the marker JSON
+(``{"scan", "units", "method", "markers", "flags", "frame", "seconds"}``; an
+estimate's ``frame`` also holds the ``stature`` and ``floor`` it was measured
+with, in its units along its ``up``).
 """
 
 from __future__ import annotations
@@ -11,8 +14,11 @@ import dataclasses
 import json
 
 import numpy as np
+import shapely
 
 from .errors import InputError
+from .project import from_normalised
+from .units import check_units
 
 MARKER_NAMES = (
     "head",
@@ -30,11 +36,41 @@ MARKER_NAMES = (
     "right_ankle",
 )
 
+#: The two sides of the body, the subject's left first.
+SIDES = ("left", "right")
+
 #: Flags a marker may carry (free-form strings are allowed; these are the ones
 #: geomark itself sets).
 FLAG_INFERRED = "inferred"  # not seen: placed from the other side or neighbours
 FLAG_OUTSIDE_HULL = "outside_hull"  # the 2-D estimate lies outside the alpha hull
 FLAG_DEPTH_FALLBACK = "depth_fallback"  # depth not measured near the marker
+
+
+def side_sign(side):
+    """+1 for the subject's left, -1 for the right, 0 for neither.
+
+    The lateral axis of every geomark frame points to the subject's left.
+
+    >>> side_sign("left"), side_sign("right"), side_sign("head")
+    (1.0, -1.0, 0.0)
+    """
+    return {"left": 1.0, "right": -1.0}.get(side, 0.0)
+
+
+def other_side(side):
+    """The opposite of ``side`` ("left" or "right"); None for anything else."""
+    return {"left": "right", "right": "left"}.get(side)
+
+
+def twin(name):
+    """The same marker on the other side; the head is its own twin.
+
+    >>> twin("left_knee"), twin("head")
+    ('right_knee', 'head')
+    """
+    side, _, joint = name.rpartition("_")
+    other = other_side(side)
+    return f"{other}_{joint}" if other else name
 
 
 @dataclasses.dataclass
@@ -69,20 +105,39 @@ class MarkerSet:
     seconds: float = 0.0
 
     def __post_init__(self):
+        check_units(self.units)
+        if not isinstance(self.markers, dict):
+            raise InputError(
+                "expected markers as a mapping of name to 3 coordinates, got "
+                f"{type(self.markers).__name__}"
+            )
         unknown = set(self.markers) - set(MARKER_NAMES)
         if unknown:
             raise InputError(f"expected marker names from {MARKER_NAMES}, got {sorted(unknown)}")
         markers = {}
         for name in MARKER_NAMES:
             value = self.markers.get(name, (np.nan, np.nan, np.nan))
-            value = np.asarray(value, dtype=np.float64)
+            try:
+                value = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InputError(f"expected marker {name!r} as 3 numbers, got {value!r}") from None
             if value.shape != (3,):
                 raise InputError(
                     f"expected marker {name!r} as 3 coordinates, got shape {value.shape}"
                 )
             markers[name] = value
         self.markers = markers
-        self.flags = {name: list(self.flags.get(name, ())) for name in MARKER_NAMES}
+        if not isinstance(self.flags, dict):
+            raise InputError(
+                f"expected flags as a mapping of marker name to flags, got {self.flags!r}"
+            )
+        flags = {name: self.flags.get(name, ()) for name in MARKER_NAMES}
+        odd = [name for name, f in flags.items() if isinstance(f, str) or not _is_strings(f)]
+        if odd:
+            raise InputError(
+                f"expected the flags of {odd[0]!r} as a list of strings, got {flags[odd[0]]!r}"
+            )
+        self.flags = {name: list(f) for name, f in flags.items()}
 
     @classmethod
     def from_array(cls, array, **kwargs):
@@ -130,18 +185,22 @@ class MarkerSet:
         missing = [name for name in MARKER_NAMES if name not in data["markers"]]
         if missing:
             raise InputError(f"expected all 13 markers in marker JSON, missing {missing}")
-        markers = {
-            name: [np.nan if v is None else float(v) for v in data["markers"][name]]
-            for name in MARKER_NAMES
-        }
+        # JSON has no NaN: a marker not given at all is null, which numpy reads as NaN
+        markers = {name: data["markers"][name] for name in MARKER_NAMES}
+        seconds = data.get("seconds", 0.0)
+        if isinstance(seconds, bool) or not isinstance(seconds, (int, float)):
+            raise InputError(f"expected seconds as a number in marker JSON, got {seconds!r}")
+        frame = data.get("frame", {})
+        if not isinstance(frame, dict):
+            raise InputError(f"expected frame as an object in marker JSON, got {frame!r}")
         return cls(
             markers,
             flags=data.get("flags", {}),
             units=data.get("units", "mm"),
             method=data.get("method", ""),
             scan=data.get("scan", ""),
-            frame=data.get("frame", {}),
-            seconds=float(data.get("seconds", 0.0)),
+            frame=frame,
+            seconds=float(seconds),
         )
 
     @classmethod
@@ -152,6 +211,13 @@ class MarkerSet:
         except json.JSONDecodeError as exc:
             raise InputError(f"expected marker JSON, got unparsable text ({exc})") from None
         return cls.from_dict(data)
+
+
+def _is_strings(values):
+    try:
+        return all(isinstance(v, str) for v in values)
+    except TypeError:
+        return False
 
 
 def _json_float(value):
@@ -227,3 +293,71 @@ def marker_depths(markers2d, points, *, radius=0.01, min_points=10, fractions=0.
             front, back = np.percentile(points[near, 2], [2.0, 98.0])
             depth[i] = front + fractions[i] * (back - front)
     return depth, fallback
+
+
+#: Where each marker's depth is measured, relative to the marker (normalised
+#: height, lateral): at ankle height the foot reaches forward to the toes, so
+#: the ankles take the depth of the shank just above the foot, under which
+#: the ankle joint lies.
+DEPTH_PROBES = {"ankle": (0.03, 0.0)}
+#: Where each joint lies from the body's front (0) to its back (1) surface
+#: at the marker (depth grows towards the back): means over 40 geomark.synth
+#: calibration subjects with landmark truth (seed 123; std 0.01-0.06), in line
+#: with anatomy - the hip joint centre lies well in front of the pelvis'
+#: middle (0.22 of the pelvis width behind the ASIS, Bell et al., with the
+#: buttocks behind), the malleoli in front of the Achilles tendon, the femoral
+#: epicondyles behind the kneecap.
+DEPTH_FRACTIONS = {
+    "head": 0.5,
+    "shoulder": 0.5,
+    "elbow": 0.6,
+    "wrist": 0.55,
+    "hip": 0.28,
+    "knee": 0.6,
+    "ankle": 0.38,
+}
+
+
+def lift_markers(markers2d, points, frame, hull, *, radius=0.01):
+    """The 13 markers in 3-D from their positions in the normalised coronal plane.
+
+    Each marker takes its depth between the body's front and back surfaces
+    (:func:`marker_depths`, at :data:`DEPTH_PROBES` and :data:`DEPTH_FRACTIONS`);
+    a marker with no points near it (a missing hand) takes the depth of its
+    :func:`twin` when that one was measured. The result is mapped back
+    through ``frame``.
+
+    Parameters
+    ----------
+    markers2d : (13, 2) float
+        Markers in :data:`MARKER_NAMES` order, normalised (height, lateral).
+    points : (n, 3) float
+        The body's points in the same space with their normalised depth.
+    frame : geomark.project.CoronalFrame
+        The frame of that space.
+    hull : shapely Polygon or MultiPolygon
+        The body's alpha hull; markers outside it are flagged.
+    radius : float
+        Search radius of :func:`marker_depths`, normalised.
+
+    Returns
+    -------
+    points3d : (13, 3) float
+        In the input coordinates of ``frame``.
+    flags : dict of str to list of str
+        :data:`FLAG_OUTSIDE_HULL` and :data:`FLAG_DEPTH_FALLBACK` where they apply.
+    """
+    markers2d = np.asarray(markers2d, dtype=np.float64).reshape(len(MARKER_NAMES), 2)
+    joints = [name.rpartition("_")[2] for name in MARKER_NAMES]
+    probes = np.array([DEPTH_PROBES.get(joint, (0.0, 0.0)) for joint in joints])
+    fractions = np.array([DEPTH_FRACTIONS[joint] for joint in joints])
+    twins = np.array([MARKER_NAMES.index(twin(name)) for name in MARKER_NAMES])
+    outside = ~shapely.contains_xy(hull, markers2d[:, 0], markers2d[:, 1])
+    depth, fallback = marker_depths(markers2d + probes, points, radius=radius, fractions=fractions)
+    measured_twin = fallback & ~fallback[twins]
+    depth[measured_twin] = depth[twins][measured_twin]
+    flags = {
+        name: [flag for flag, on in ((FLAG_OUTSIDE_HULL, out), (FLAG_DEPTH_FALLBACK, fell)) if on]
+        for name, out, fell in zip(MARKER_NAMES, outside, fallback)
+    }
+    return from_normalised(markers2d, frame, depth=depth), flags

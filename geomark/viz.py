@@ -38,7 +38,7 @@ def plot_stages(stages, *, truth=None, path=None):
 
     Parameters
     ----------
-    stages : dict
+    stages : geomark.pipeline.Stages
         From ``estimate_markers(..., return_stages=True)``.
     truth : MarkerSet, optional
         Truth markers in the scan's own frame and units, drawn beside the
@@ -57,7 +57,7 @@ def plot_stages(stages, *, truth=None, path=None):
 
     fig = Figure(figsize=(3.2 * len(PANELS), 7.0), layout="constrained")
     axes = fig.subplots(1, len(PANELS), sharex=True, sharey=True)
-    points = stages["points2d"]
+    points = stages.points2d
     step = max(1, len(points) // MAX_PLOT_POINTS)
     shown = points[::step]
     for ax, title in zip(axes, PANELS):
@@ -67,13 +67,14 @@ def plot_stages(stages, *, truth=None, path=None):
         ax.set_xlabel("lateral (+ subject's left)")
     axes[0].set_ylabel("normalised height")
 
-    nodes, links = stages["som_nodes"], stages["som_links"]
-    node_keep, link_keep = stages["node_keep"], stages["link_keep"]
+    segmentation = stages.segmentation
+    nodes, links = segmentation.centres, segmentation.links
+    node_keep, link_keep = segmentation.centre_keep, segmentation.link_keep
     for a, b in links:
         axes[1].plot(nodes[[a, b], 1], nodes[[a, b], 0], "-", c="tab:red", lw=1)
     axes[1].plot(nodes[:, 1], nodes[:, 0], "o", c="tab:red", ms=4)
 
-    _draw_hull(axes[2], stages["hull"])
+    _draw_hull(axes[2], stages.hull.polygon)
     for (a, b), keep in zip(links, link_keep):
         axes[2].plot(
             nodes[[a, b], 1],
@@ -86,8 +87,8 @@ def plot_stages(stages, *, truth=None, path=None):
     axes[2].plot(nodes[~node_keep, 1], nodes[~node_keep, 0], "x", c="k", ms=5, label="pruned")
     axes[2].legend(loc="upper left", fontsize="small", framealpha=0.8)
 
-    _draw_hull(axes[3], stages["hull"], lw=0.6)
-    graph, labels = stages["skeleton"], stages["parts"]["labels"]
+    _draw_hull(axes[3], stages.hull.polygon, lw=0.6)
+    graph, labels = stages.skeleton, stages.parts["labels"]
     skeleton_nodes = np.asarray(graph.nodes)
     for a, b in np.asarray(graph.edges):
         part = labels[a] if labels[a] == labels[b] else "torso"
@@ -98,10 +99,9 @@ def plot_stages(stages, *, truth=None, path=None):
         axes[3].plot([], [], "-", c=colour, label=part.replace("_", " "))
     axes[3].legend(loc="upper left", fontsize="x-small", framealpha=0.8)
 
-    _draw_markers(axes[4], stages["markers2d"], stages["flags"])
+    _draw_markers(axes[4], stages.markers2d, stages.flags)
     if truth is not None:
-        prepared = stages["prepared"]
-        true2d = to_normalised(prepared.frame.to_caesar(truth.to_array()), stages["frame"])
+        true2d = to_normalised(stages.prepared.frame.to_caesar(truth.to_array()), stages.frame)
         axes[4].plot(true2d[:, 1], true2d[:, 0], "+", c="tab:green", ms=9, mew=1.5, label="truth")
         axes[4].legend(loc="upper left", fontsize="small", framealpha=0.8)
     fig.suptitle(_summary(stages, truth))
@@ -114,9 +114,9 @@ def _summary(stages, truth):
     """One line: scan, points, time and, with a truth, the marker errors."""
     from .evaluate import marker_errors
 
-    markers = stages["markers"]
+    markers = stages.markers
     line = (
-        f"maier2011 {markers.scan or 'scan'}: {len(stages['points2d'])} points, "
+        f"{markers.method} {markers.scan or 'scan'}: {len(stages.points2d)} points, "
         f"{markers.seconds:.2f} s"
     )
     inferred = sum(FLAG_INFERRED in markers.flags[name] for name in MARKER_NAMES)

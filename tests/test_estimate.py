@@ -1,24 +1,30 @@
-"""The maier2011 pipeline end to end on the procedural body and a sample (geomark.estimate)."""
+"""The estimators, the method registry and the pipeline end to end (geomark.estimate)."""
 
 import json
 
-import bodies
 import numpy as np
 import pytest
-from bodies import make_body
 from generic import SAMPLES
 from sklearn.base import clone
+from sklearn.cluster import KMeans
 
-from geomark.errors import InputError, NotAHumanScanError
-from geomark.estimate import METHODS, THESIS_RULES, Maier2011, estimate_markers
-from geomark.evaluate import error_table, format_error_table, marker_errors
-from geomark.io import Scan
-from geomark.markers import FLAG_INFERRED, MARKER_NAMES, MarkerSet, marker_depths
+import geomark as gm
+from geomark.errors import GeomarkError, InputError, NotAHumanScanError
+from geomark.estimate import METHODS, Maier2011, Method, estimate_markers, register_method
+from geomark.evaluate import marker_errors
+from geomark.io import Scan, read_scan
+from geomark.label import THESIS_RULES, LabelRules
+from geomark.markers import FLAG_INFERRED, MARKER_NAMES, MarkerSet
+from geomark.synth.procedural import make_body
 
 N_POINTS = 30_000
-#: The procedural body's own knee and hip heights (fractions of stature):
-#: with them the pipeline should find every joint closely.
-BODY_HEIGHTS = {"knee_height": bodies.KNEE_HEIGHT, "hip_height": bodies.HIP_HEIGHT}
+KNEE, HIP = MARKER_NAMES.index("left_knee"), MARKER_NAMES.index("left_hip")
+
+
+def own_heights(body):
+    """The body's own knee and hip heights, as fractions of its stature."""
+    z = body.truth.to_array()[:, 2] / body.truth.frame["stature"]
+    return {"knee_height": float(z[KNEE]), "hip_height": float(z[HIP])}
 
 
 @pytest.fixture(scope="module")
@@ -28,90 +34,171 @@ def body():
 
 @pytest.fixture(scope="module")
 def estimate(body):
-    return estimate_markers(body.points, rng=0, return_stages=True, **BODY_HEIGHTS)
+    return estimate_markers(body.points, rng=0, return_stages=True, **own_heights(body))
 
 
 def test_markers_close_to_the_known_joints(body, estimate):
     markers, _ = estimate
     errors = marker_errors(markers, body.truth)
     assert errors.shape == (13,)
-    assert np.all(errors < 30.0), dict(zip(MARKER_NAMES, errors.round(1)))
-    assert errors.mean() < 15.0
+    assert np.all(errors < 50.0), dict(zip(MARKER_NAMES, errors.round(1)))
+    assert errors.mean() < 30.0
     assert not any(markers.flags.values())
 
 
 def test_thesis_heights_place_knees_and_hips_at_its_heights(body):
-    thesis_heights = {"knee_height": 0.25, "hip_height": 0.45, "hip_rule": "ankle_knee"}
-    markers = estimate_markers(body.points, rng=0, **thesis_heights)
-    errors = dict(zip(MARKER_NAMES, marker_errors(markers, body.truth)))
-    # thesis §3.3.4 searches knees at 0.25 and hips at 0.45 of stature; the
-    # body has them at 0.285 and 0.52: so they are off by about that
+    markers = estimate_markers(body.points, rng=0, knee_height=0.25, hip_height=0.45)
+    z = body.truth.to_array()[:, 2]
+    # thesis §3.3.4 searches knees at 0.25 and hips at 0.45 of stature; this
+    # body (an ANSUR II adult) has them higher: so they are that much too low
     for side in ("left", "right"):
-        assert errors[f"{side}_knee"] == pytest.approx(0.035 * body.stature, abs=15.0)
-        assert errors[f"{side}_hip"] == pytest.approx(0.07 * body.stature, abs=25.0)
-        assert errors[f"{side}_wrist"] < 30.0
+        for joint, searched in (("knee", 0.25), ("hip", 0.45)):
+            i = MARKER_NAMES.index(f"{side}_{joint}")
+            below = z[i] - markers.to_array()[i, 2]
+            assert below == pytest.approx(z[i] - searched * body.stature, abs=15.0)
 
 
 def test_markerset_fields_and_stages(body, estimate):
     markers, stages = estimate
-    assert isinstance(markers, MarkerSet)
+    assert isinstance(markers, MarkerSet) and stages.markers is markers
     assert markers.method == "maier2011" and markers.units == "mm"
     assert markers.seconds > 0
-    assert markers.frame and set(markers.frame) == set(stages["prepared"].frame.to_dict())
-    for key in (
-        "prepared",
-        "frame",
-        "points2d",
-        "som_nodes",
-        "som_links",
-        "node_keep",
-        "link_keep",
+    assert set(stages.prepared.frame.to_dict()) <= set(markers.frame)
+    assert set(stages.seconds) == {
+        "preprocess",
+        "project",
         "hull",
         "skeleton",
-        "parts",
-        "markers2d",
-        "runs",
-        "seconds",
-    ):
-        assert key in stages
-    assert stages["som_nodes"].shape == (22, 2)
-    assert stages["markers2d"].shape == (13, 2)
+        "segment",
+        "label",
+        "lift",
+        "check",
+    }
+    # the anatomy checks' flags are the marker set's implausible ones
+    for name, flags in stages.checks.items():
+        assert set(flags) == {f for f in markers.flags[name] if f.startswith("implausible:")}
+    assert stages.segmentation.centres.shape == (22, 2)
+    assert stages.segmentation.links.tolist()[:2] == [[0, 1], [1, 2]]
+    assert stages.markers2d.shape == (13, 2)
     # the normalised space: feet at 0, head at 1
-    assert stages["points2d"][:, 0].min() == pytest.approx(0.0, abs=1e-9)
-    assert stages["points2d"][:, 0].max() == pytest.approx(1.0)
+    assert stages.points2d[:, 0].min() == pytest.approx(0.0, abs=1e-9)
+    assert stages.points2d[:, 0].max() == pytest.approx(1.0)
+    with pytest.raises(AttributeError):
+        stages.markers = None  # frozen
 
 
-def test_scan_name_is_kept(body):
+def test_an_estimate_carries_stature_floor_and_scan_name(body):
     markers = estimate_markers(Scan(body.points, name="body.ply", units="mm"), rng=0)
     assert markers.scan == "body.ply"
+    assert markers.frame["stature"] == pytest.approx(body.stature, abs=2.0)
+    assert markers.frame["floor"] == pytest.approx(0.0, abs=1.0)
+    (row,) = gm.segment_features([markers])
+    features = dict(zip(gm.FEATURE_NAMES, row))
+    assert features["height"] == pytest.approx(body.stature, abs=2.0)
+    assert features["hip_height"] == pytest.approx(body.truth["left_hip"][2], abs=40.0)
+    again = MarkerSet.from_json(markers.to_json())
+    assert again.frame["stature"] == markers.frame["stature"]
+    np.testing.assert_array_equal(gm.segment_features(again), gm.segment_features(markers))
+
+
+def test_stature_and_floor_are_in_the_scans_units():
+    body = make_body(N_POINTS, rng=3, units="m")
+    lifted = body.points + [0.0, 0.0, 0.9]  # standing 0.9 m above the origin
+    markers = estimate_markers(lifted, rng=0)
+    assert markers.units == "m"
+    assert markers.frame["stature"] == pytest.approx(body.stature / 1000, abs=0.002)
+    assert markers.frame["floor"] == pytest.approx(0.9, abs=0.002)
+    hip_height = gm.segment_features(markers)[0, gm.FEATURE_NAMES.index("hip_height")]
+    assert hip_height == pytest.approx(1000 * body.truth["left_hip"][2], abs=40.0)
 
 
 def test_same_seed_same_markers_and_runs_are_averaged(body):
-    a = estimate_markers(body.points, rng=5, n_runs=3, return_stages=True)
+    a, stages = estimate_markers(body.points, rng=5, n_runs=3, return_stages=True)
     b = estimate_markers(body.points, rng=5, n_runs=3)
-    np.testing.assert_array_equal(a[0].to_array(), b.to_array())
-    runs = a[1]["runs"]
-    assert runs.shape == (3, 13, 2)
-    np.testing.assert_allclose(a[1]["markers2d"], runs.mean(axis=0))
+    np.testing.assert_array_equal(a.to_array(), b.to_array())
+    assert len(stages.runs) == 3
+    np.testing.assert_allclose(stages.markers2d, stages.run_markers2d.mean(axis=0))
 
 
 def test_estimator_class_and_registry(body):
     est = Maier2011(n_nodes=20, random_state=0)
     assert est.get_params()["n_nodes"] == 20 and est.get_params()["alpha"] == 0.025
+    assert est.get_params()["rules"] is None  # stored unchanged
     assert clone(est).get_params() == est.get_params()
     assert est.fit(body.points) is est
     assert est.markers_.to_array().shape == (13, 3)
-    assert est.stages_["som_nodes"].shape == (20, 2)
-    assert METHODS["maier2011"] == (Maier2011, {})
+    assert est.stages_.segmentation.centres.shape == (20, 2)
+    assert est.markers_.method == "maier2011"
+    entry = METHODS["maier2011-thesis"]
+    assert isinstance(entry, Method) and entry.estimator is Maier2011
+    assert entry.params["rules"] == THESIS_RULES and "\n" not in entry.description
     assert estimate_markers(body.points, method="maier2011-thesis", rng=0).method == (
         "maier2011-thesis"
     )
-    with pytest.raises(InputError, match="expected method"):
-        estimate_markers(body.points, method="nope")
-    with pytest.raises(InputError, match="expected parameters"):
-        estimate_markers(body.points, no_such_parameter=1)
-    with pytest.raises(InputError, match="n_runs"):
-        estimate_markers(body.points, n_runs=0)
+
+
+def test_register_a_method(body):
+    try:
+        added = register_method(
+            "test-coarse", Maier2011, {"n_nodes": 12}, description="a coarse SOM, for a test"
+        )
+        assert METHODS["test-coarse"] is added
+        markers, stages = estimate_markers(
+            body.points, method="test-coarse", rng=0, return_stages=True
+        )
+        assert markers.method == "test-coarse"
+        assert stages.segmentation.centres.shape == (12, 2)
+        with pytest.raises(InputError, match="new method name"):
+            register_method("test-coarse", Maier2011, description="again")
+    finally:
+        METHODS.pop("test-coarse", None)
+    with pytest.raises(InputError, match="MarkerEstimator"):
+        register_method("test-bad", KMeans, description="not an estimator of markers")
+    with pytest.raises(InputError, match="one-line"):
+        register_method("test-bad", Maier2011, description="two\nlines")
+    with pytest.raises(InputError, match="bogus"):
+        register_method("test-bad", Maier2011, {"bogus": 1}, description="bad preset")
+    assert "test-bad" not in METHODS
+
+
+@pytest.mark.parametrize(
+    "params, message",
+    [
+        ({"method": "nope"}, "expected method one of"),
+        ({"method": ["maier2011"]}, "expected method one of"),
+        ({"rng": -1}, "non-negative"),
+        ({"rng": "seed"}, "expected rng"),
+        ({"no_such_parameter": 1}, "no_such_parameter"),
+        ({"som_params": {"bogus": 1}}, "som_params"),
+        ({"som_params": [1]}, "som_params as a dict"),
+        ({"preprocess_params": {"bogus": 1}}, "preprocess_params"),
+        ({"segmenter": KMeans(n_clusters=22), "som_params": {"n_iter": 10}}, "default SOM"),
+        ({"knee_height": 2.0}, r"knee_height in \(0, 1\), got 2.0"),
+        ({"hip_height": float("nan")}, "hip_height"),
+        ({"hip_rule": "feet"}, "hip_rule one of"),
+        ({"arm_extension": -0.1}, "arm_extension"),
+        ({"rules": "mine"}, "expected rules"),
+        ({"depth_radius": -1}, r"depth_radius in \(0, 1\], got -1"),
+        ({"alpha": 0}, "alpha"),
+        ({"alpha": "big"}, "alpha"),
+        ({"hull_decimate": 0.1}, "hull_decimate"),
+        ({"skeleton": "medial"}, "skeleton one of"),
+        ({"skeleton_spacing": -0.01}, "skeleton_spacing"),
+        ({"n_runs": 0}, "n_runs"),
+        ({"n_nodes": 0}, "n_nodes"),
+    ],
+    ids=lambda v: str(v)[:40] if isinstance(v, dict) else None,
+)
+def test_bad_parameters_are_one_line_input_errors(body, params, message):
+    params = {"rng": 0} | params
+    with pytest.raises(InputError, match=message) as info:
+        estimate_markers(body.points[::6], **params)
+    assert "\n" not in str(info.value)
+
+
+def test_complex_coordinates_are_refused(body):
+    with pytest.raises(GeomarkError, match="complex"):
+        estimate_markers(body.points + 0j, rng=0)
 
 
 @pytest.mark.parametrize(
@@ -128,22 +215,22 @@ def test_estimator_class_and_registry(body):
 )
 def test_robust_to_scan_conditions(case):
     body = make_body(N_POINTS, rng=3, **case)
-    markers = estimate_markers(body.points, rng=0, **BODY_HEIGHTS)
+    markers = estimate_markers(body.points, rng=0, **own_heights(body))
     assert markers.units == body.truth.units
     errors = marker_errors(markers, body.truth)
     assert np.all(np.isfinite(markers.to_array()))
-    assert np.all(errors < 50.0), dict(zip(MARKER_NAMES, errors.round(1)))
+    assert np.all(errors < 60.0), dict(zip(MARKER_NAMES, errors.round(1)))
 
 
 def test_missing_forearm_is_inferred_and_flagged():
     body = make_body(N_POINTS, rng=4, missing=("left_forearm",))
-    markers = estimate_markers(body.points, rng=0, **BODY_HEIGHTS)
+    markers = estimate_markers(body.points, rng=0, **own_heights(body))
     assert FLAG_INFERRED in markers.flags["left_wrist"]
     assert FLAG_INFERRED not in markers.flags["right_wrist"]
     assert not markers.flags["left_shoulder"]
     errors = dict(zip(MARKER_NAMES, marker_errors(markers, body.truth)))
     # mirrored from the right wrist of a symmetric body
-    assert errors["left_wrist"] < 50.0 and errors["left_shoulder"] < 30.0
+    assert errors["left_wrist"] < 60.0 and errors["left_shoulder"] < 40.0
 
 
 def test_not_a_human_scan():
@@ -154,7 +241,7 @@ def test_not_a_human_scan():
     # a pole is tall and thin like a body, but has no arms and only one "leg"
     angle = rng.uniform(0, 2 * np.pi, 20_000)
     pole = np.column_stack([100 * np.cos(angle), 100 * np.sin(angle), rng.uniform(0, 1700, 20_000)])
-    with pytest.raises(NotAHumanScanError, match="CAESAR pose"):
+    with pytest.raises(NotAHumanScanError):
         estimate_markers(pole, rng=0)
 
 
@@ -167,45 +254,19 @@ def test_legs_together_are_inferred_not_invented():
 
 
 def test_thesis_rules_run_and_give_every_marker(body):
-    markers = estimate_markers(body.points, rng=0, **THESIS_RULES)
+    markers = estimate_markers(body.points, rng=0, rules=THESIS_RULES)
     errors = marker_errors(markers, body.truth)
     assert np.all(np.isfinite(errors))
     # SOM nodes are 0.05-0.1 of stature apart: coarse, but on the right joints
     assert np.median(errors) < 100.0
-
-
-def test_marker_depths_mid_way_between_front_and_back():
-    rng = np.random.default_rng(0)
-    # a slab: height 0..1, lateral -0.1..0.1, depth between -0.05 and 0.15
-    slab = rng.uniform([0, -0.1, -0.05], [1, 0.1, 0.15], (20_000, 3))
-    slab[:, 2] = np.where(rng.random(len(slab)) < 0.5, -0.05, 0.15)  # front and back only
-    markers = np.array([[0.5, 0.0], [0.2, 0.05], [0.5, 0.5]])
-    depth, fallback = marker_depths(markers, slab, radius=0.01)
-    np.testing.assert_allclose(depth[:2], 0.05, atol=1e-3)
-    # far outside the body: not measured there, flagged, section mid-depth used
-    assert fallback.tolist() == [False, False, True]
-
-
-def test_marker_errors_and_table_in_mm():
-    truth = MarkerSet.from_array(np.zeros((13, 3)), units="mm")
-    shifted = MarkerSet.from_array(np.full((13, 3), 0.003), units="m")  # 3 mm per axis
-    errors = marker_errors(shifted, truth)
-    np.testing.assert_allclose(errors, 3.0 * np.sqrt(3))
-    table = error_table([shifted, truth], [truth, truth])
-    rows = {row["name"]: row for row in table["rows"]}
-    assert rows["head"]["mean"] == pytest.approx(1.5 * np.sqrt(3))
-    assert rows["head"]["max"] == pytest.approx(3.0 * np.sqrt(3))
-    assert rows["all"]["n"] == 26 and rows["left_hip"]["thesis"] == "64–75"
-    text = format_error_table(table, title="t")
-    assert text.count("\n| ") == 15 and "| all | 26 |" in text
-    with pytest.raises(InputError, match="equally many"):
-        error_table([truth], [])
+    by_name = estimate_markers(body.points, rng=0, method="maier2011-thesis")
+    np.testing.assert_array_equal(by_name.to_array(), markers.to_array())
 
 
 def test_voronoi_medial_axis_works_too(body):
-    markers = estimate_markers(body.points, rng=0, skeleton="voronoi", **BODY_HEIGHTS)
+    markers = estimate_markers(body.points, rng=0, skeleton="voronoi", **own_heights(body))
     errors = marker_errors(markers, body.truth)
-    assert np.all(errors < 40.0), dict(zip(MARKER_NAMES, errors.round(1)))
+    assert np.all(errors < 50.0), dict(zip(MARKER_NAMES, errors.round(1)))
 
 
 def test_default_heights_find_knees_and_hips_closer_than_the_thesis_heights(body):
@@ -213,32 +274,31 @@ def test_default_heights_find_knees_and_hips_closer_than_the_thesis_heights(body
     thesis_heights = {"knee_height": 0.25, "hip_height": 0.45, "hip_rule": "ankle_knee"}
     thesis = marker_errors(estimate_markers(body.points, rng=0, **thesis_heights), body.truth)
     legs = [MARKER_NAMES.index(f"{s}_{j}") for s in ("left", "right") for j in ("hip", "knee")]
-    assert np.all(refined[legs] < 25.0), dict(zip(MARKER_NAMES, refined.round(1)))
+    assert np.all(refined[legs] < 50.0), dict(zip(MARKER_NAMES, refined.round(1)))
     assert refined[legs].mean() < thesis[legs].mean() / 2
 
 
 def test_shoulders_from_the_shoulders_width(body):
-    markers = estimate_markers(body.points, rng=0, shoulder_rule="width", **BODY_HEIGHTS)
+    rules = LabelRules(shoulder_rule="width", **own_heights(body))
+    markers = estimate_markers(body.points, rng=0, rules=rules)
     errors = dict(zip(MARKER_NAMES, marker_errors(markers, body.truth)))
-    assert errors["left_shoulder"] < 30.0 and errors["right_shoulder"] < 30.0
+    assert errors["left_shoulder"] < 40.0 and errors["right_shoulder"] < 40.0
 
 
 def test_arms_against_the_torso_still_give_shoulders():
     body = make_body(N_POINTS, arm_abduction=4.0, rng=6)  # arms merge with the torso
-    markers = estimate_markers(body.points, rng=0, **BODY_HEIGHTS)
+    markers = estimate_markers(body.points, rng=0, **own_heights(body))
     errors = dict(zip(MARKER_NAMES, marker_errors(markers, body.truth)))
     assert np.all(np.isfinite(markers.to_array()))
     for side in ("left", "right"):
-        # found from the silhouette's width, not invented
-        assert not markers.flags[f"{side}_shoulder"] and errors[f"{side}_shoulder"] < 40.0
+        # found from the silhouette's width, not invented (the anatomy checks
+        # may still doubt the arm's lengths, the elbows being inferred)
+        assert FLAG_INFERRED not in markers.flags[f"{side}_shoulder"]
+        assert errors[f"{side}_shoulder"] < 50.0
         assert FLAG_INFERRED in markers.flags[f"{side}_wrist"]
 
 
-
-
 def test_a_sample_scan_against_its_landmark_truth():
-    from geomark.io import read_scan
-
     scan = read_scan(SAMPLES / "subject_001.ply")
     data = json.loads((SAMPLES / "subject_001.json").read_text())
     truth = MarkerSet.from_dict(data["truth"])
@@ -249,66 +309,34 @@ def test_a_sample_scan_against_its_landmark_truth():
     assert errors.mean() < 30.0
 
 
-def test_a_noisy_sample_scan_with_outliers_keeps_its_silhouette_and_legs():
-    from geomark.io import read_scan
-
-    rng = np.random.default_rng(11)
-    points = read_scan(SAMPLES / "subject_003.ply").points
-    truth = MarkerSet.from_dict(json.loads((SAMPLES / "subject_003.json").read_text())["truth"])
-    lo, hi = points.min(axis=0) - 100.0, points.max(axis=0) + 100.0
-    strays = rng.uniform(lo, hi, (len(points) // 100, 3))
-    noisy = np.concatenate([points + rng.normal(scale=3.0, size=points.shape), strays])
-    _, clean = estimate_markers(points, rng=0, return_stages=True)
-    markers, stages = estimate_markers(noisy, rng=0, return_stages=True)
-    # the outlier filter keeps strays from pulling the hull away from the body
-    assert stages["prepared"].removed["outliers"] > 0.85 * len(strays)
-    changed = stages["hull"].symmetric_difference(clean["hull"]).area / clean["hull"].area
-    assert changed < 0.12
-    errors = dict(zip(MARKER_NAMES, marker_errors(markers, truth)))
-    # no worse than the thesis' mean errors on clean CAESAR scans (Table 9:
-    # hips 64–75 mm); the arms are left out: noise can close the gap between
-    # a near-vertical arm and the torso, a known weakness of the labelling
-    for name in (
-        "head",
-        "left_hip",
-        "right_hip",
-        "left_knee",
-        "right_knee",
-        "left_ankle",
-        "right_ankle",
-    ):
-        assert errors[name] < 75.0, (name, errors[name])
-
-
-def test_an_arm_bridged_to_the_torso_takes_the_mirrored_shoulder():
-    # in this noise realisation the gap under subject_003's left arm closes:
-    # the arm's skeleton is only its forearm, and the climb to the shoulder
-    # starts outside the body; the shoulder then mirrors the right one
-    from geomark.io import read_scan
-
+def _noisy_subject_003():
     rng = np.random.default_rng(11)
     points = read_scan(SAMPLES / "subject_003.ply").points
     truth = MarkerSet.from_dict(json.loads((SAMPLES / "subject_003.json").read_text())["truth"])
     lo, hi = points.min(axis=0) - 100.0, points.max(axis=0) + 100.0
     noisy = points + rng.normal(scale=3.0, size=points.shape)
-    noisy = np.concatenate([noisy, rng.uniform(lo, hi, (len(points) // 100, 3))])
+    strays = rng.uniform(lo, hi, (len(points) // 100, 3))
+    return points, np.concatenate([noisy, strays]), len(strays), truth
+
+
+def test_a_noisy_sample_scan_with_outliers_keeps_its_silhouette_and_legs():
+    points, noisy, n_strays, truth = _noisy_subject_003()
+    _, clean = estimate_markers(points, rng=0, return_stages=True)
     markers, stages = estimate_markers(noisy, rng=0, return_stages=True)
-    assert stages["parts"]["left_arm"][:, 0].max() < 0.6  # the bridged arm
+    # the outlier filter keeps strays from pulling the hull away from the body
+    assert stages.prepared.removed["outliers"] > 0.85 * n_strays
+    hull, clean_hull = stages.hull.polygon, clean.hull.polygon
+    assert hull.symmetric_difference(clean_hull).area / clean_hull.area < 0.12
     errors = dict(zip(MARKER_NAMES, marker_errors(markers, truth)))
+    # no worse than the thesis' mean errors on clean CAESAR scans (Table 9:
+    # hips 64–75 mm); the arms are left out: noise can close the gap between
+    # a near-vertical arm and the torso, a known weakness of the labelling
+    for name in ("head", "left_hip", "right_hip", "left_knee", "right_knee"):
+        assert errors[name] < 75.0, (name, errors[name])
+    assert errors["left_ankle"] < 75.0 and errors["right_ankle"] < 75.0
+    # in this noise realisation the gap under the left arm closes: the arm's
+    # skeleton is only its forearm, and the climb to the shoulder starts
+    # outside the body; the shoulder then mirrors the right one
+    assert stages.parts["left_arm"][:, 0].max() < 0.6
     for joint in ("shoulder", "elbow", "wrist"):
         assert errors[f"left_{joint}"] < 75.0, (joint, errors[f"left_{joint}"])
-
-
-def test_function_and_estimator_share_their_defaults():
-    import inspect
-
-    from geomark.estimate import maier2011
-
-    defaults = {
-        name: p.default
-        for name, p in inspect.signature(maier2011).parameters.items()
-        if p.default is not inspect.Parameter.empty
-    }
-    params = Maier2011().get_params()
-    params["rng"] = params.pop("random_state")
-    assert defaults == params

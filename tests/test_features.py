@@ -34,3 +34,17 @@ def test_features_use_the_frame_up_floor_and_units():
 def test_missing_stature_is_an_error():
     with pytest.raises(InputError, match="stature"):
         segment_features([MarkerSet.from_array(np.zeros((13, 3)))])
+
+
+def test_an_unusable_stature_is_an_error():
+    ms = MarkerSet.from_array(np.zeros((13, 3)))
+    for stature in (-1.0, 0.0, float("nan"), float("inf"), "tall"):
+        with pytest.raises(InputError, match="stature"):
+            segment_features([ms], statures=[stature])
+    ms.frame["stature"] = -1750.0
+    with pytest.raises(InputError, match="> 0, got -1750.0"):
+        segment_features(ms)
+    with pytest.raises(InputError, match="MarkerSet"):
+        segment_features([ms.to_array()], statures=[1750.0])
+    with pytest.raises(InputError, match="sequence"):
+        segment_features([ms], statures=1750.0)

@@ -1,11 +1,26 @@
 """Anthropometric labelling rules and fill-ins (geomark.label)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import shapely
 
-from geomark.label import label_markers, refine, rules
+from geomark.errors import InputError
+from geomark.label import (
+    GEOMARK_RULES,
+    PRESETS,
+    THESIS_RULES,
+    LabelRules,
+    arms,
+    as_rules,
+    label_markers,
+    refine,
+    rules,
+)
 from geomark.markers import FLAG_INFERRED, MARKER_NAMES
+from geomark.shape import SkeletonGraph
+from geomark.shape.polyline import polyline_length, project_onto_polyline
 
 
 def _chain(start, end, step=0.005):
@@ -24,7 +39,7 @@ def _graph(chains, joins):
         ia = ia % len(chains[ca])
         ib = ib % len(chains[cb])
         edges.append((offsets[ca] + ia, offsets[cb] + ib))
-    return np.concatenate(nodes), np.array(edges)
+    return SkeletonGraph(np.concatenate(nodes), np.array(edges))
 
 
 def stick_figure():
@@ -45,24 +60,10 @@ def stick_figure():
     return _graph(chains, joins)
 
 
-def test_limbs_run_from_extremities_and_spurs_are_dropped():
-    trunk = _chain((0.0, 0.0), (0.5, 0.0))  # a "Y": trunk and two branches
-    branches = [_chain((1.0, s * 0.2), (0.505, s * 0.005)) for s in (1, -1)]
-    spur = _chain((0.3, 0.01), (0.3, 0.005))  # a 0.005 long boundary-noise spur
-    nodes, edges = _graph(
-        [trunk, *branches, spur], [((1, -1), (0, -1)), ((2, -1), (0, -1)), ((3, -1), (0, 60))]
-    )
-    limbs = rules.skeleton_limbs(nodes, edges)
-    ends = sorted(tuple(np.round(nodes[limb[0]], 3)) for limb in limbs)
-    # the spur neither counts as a limb nor cuts the trunk at its junction
-    assert ends == [(0.0, 0.0), (1.0, -0.2), (1.0, 0.2)]
-    trunk_limb = next(limb for limb in limbs if nodes[limb[0], 0] == 0.0)
-    assert len(trunk_limb) == len(trunk) - 1  # up to, not including, the junction
-
-
 def test_body_parts_names_every_limb_of_a_stick_figure():
-    nodes, edges = stick_figure()
-    parts = rules.body_parts(nodes, edges)
+    graph = stick_figure()
+    nodes = graph.nodes
+    parts = rules.body_parts(graph, min_length=GEOMARK_RULES.min_limb_length)
     assert parts["head"][0].tolist() == [1.0, 0.0]
     assert parts["left_leg"][0].tolist() == [0.0, 0.09]
     assert parts["right_leg"][0].tolist() == [0.0, -0.09]
@@ -92,11 +93,11 @@ def test_leg_rules_on_a_straight_leg():
 def test_arm_joints_take_three_nodes_top_first_centred_on_the_line():
     arm = _chain((0.4, 0.3), (0.6, 0.2))
     nodes = np.array([[0.45, 0.285], [0.55, 0.215], [0.66, 0.17], [0.9, 0.0], [0.2, 0.0]])
-    joints = rules.arm_joints(nodes, arm, extension=0.1)
+    joints = arms.arm_joints(nodes, arm, extension=0.1)
     assert set(joints) == {"shoulder", "elbow", "wrist"}
     assert joints["shoulder"][0] > joints["elbow"][0] > joints["wrist"][0]
-    np.testing.assert_allclose(joints["wrist"], rules.project_onto_polyline(nodes[0], arm))
-    two = rules.arm_joints(nodes[:2], arm, joints=("shoulder", "elbow", "wrist"))
+    np.testing.assert_allclose(joints["wrist"], project_onto_polyline(nodes[0], arm))
+    two = arms.arm_joints(nodes[:2], arm, joints=("shoulder", "elbow", "wrist"), extension=0.12)
     assert set(two) == {"shoulder", "wrist"}
 
 
@@ -111,10 +112,10 @@ def test_shoulder_found_where_the_arm_axis_leaves_the_hull():
     hull = shapely.box(0.0, -0.3, 0.8, 0.3)  # (height, lateral): top of the body at 0.8
     # an arm straight up at lateral 0.25 whose skeleton then bends into the torso
     arm = np.vstack([_chain((0.4, 0.25), (0.65, 0.25)), _chain((0.655, 0.24), (0.7, 0.0))])
-    start, direction = rules.arm_axis(arm, length=0.2)
+    start, direction = arms.arm_axis(arm, length=0.2)
     np.testing.assert_allclose(start, [0.6, 0.25], atol=1e-9)
     np.testing.assert_allclose(direction, [1.0, 0.0], atol=1e-9)
-    shoulder = rules.shoulder_from_hull(start, direction, hull, depth=0.04)
+    shoulder = arms.shoulder_from_hull(start, direction, hull, depth=0.04)
     np.testing.assert_allclose(shoulder, [0.76, 0.25], atol=0.003)
 
 
@@ -134,34 +135,34 @@ def test_fill_missing_between_then_mirror_then_typical():
 
 
 def test_arm_visibility_and_proportions():
-    assert refine.visible_arm_joints(0.42) == ("shoulder", "elbow", "wrist")
-    assert refine.visible_arm_joints(0.22) == ("shoulder", "elbow")
-    assert refine.visible_arm_joints(0.33, 0.5) == ("shoulder", "elbow")  # shorter than the other
-    assert refine.visible_arm_joints(0.1) == ("shoulder",)
+    assert arms.visible_arm_joints(0.42) == ("shoulder", "elbow", "wrist")
+    assert arms.visible_arm_joints(0.22) == ("shoulder", "elbow")
+    assert arms.visible_arm_joints(0.33, 0.5) == ("shoulder", "elbow")  # shorter than the other
+    assert arms.visible_arm_joints(0.1) == ("shoulder",)
     path = np.array([[0.8, 0.1], [0.6, 0.1], [0.36, 0.1]])  # shoulder to fingertips
-    joints = refine.arm_by_proportions(path, 0.44)
+    joints = arms.arm_by_proportions(path, 0.44)
     np.testing.assert_allclose(joints["shoulder"], [0.8, 0.1])
-    np.testing.assert_allclose(joints["elbow"], [0.8 - refine.ELBOW_FRACTION * 0.44, 0.1])
-    np.testing.assert_allclose(joints["wrist"], [0.8 - refine.WRIST_FRACTION * 0.44, 0.1])
+    np.testing.assert_allclose(joints["elbow"], [0.8 - arms.ELBOW_FRACTION * 0.44, 0.1])
+    np.testing.assert_allclose(joints["wrist"], [0.8 - arms.WRIST_FRACTION * 0.44, 0.1])
     # segment proportions: elbow about a third, wrist three quarters down the arm
-    assert 0.3 < refine.ELBOW_FRACTION < 0.4 and 0.7 < refine.WRIST_FRACTION < 0.76
+    assert 0.3 < arms.ELBOW_FRACTION < 0.4 and 0.7 < arms.WRIST_FRACTION < 0.76
     # a truncated arm with the other arm's reach: joints never beyond its end
-    short = refine.arm_by_proportions(path[:2], 0.44, joints=("shoulder", "wrist"))
+    short = arms.arm_by_proportions(path[:2], 0.44, joints=("shoulder", "wrist"))
     np.testing.assert_allclose(short["wrist"], [0.6, 0.1])
     # a bent arm: the wrist follows the path, not the chord
     bent = np.array([[0.8, 0.1], [0.6, 0.2], [0.4, 0.1]])
-    wrist = refine.arm_by_proportions(bent, rules.polyline_length(bent))["wrist"]
+    wrist = arms.arm_by_proportions(bent, polyline_length(bent))["wrist"]
     assert wrist[1] > 0.1 + 1e-3
 
 
-def _stick_hull(nodes, edges):
+def _stick_hull(graph):
     """Limbs 0.04 thick and a block of chest and shoulders up to height 0.8."""
-    limbs = shapely.buffer(shapely.MultiLineString([nodes[e] for e in edges]), 0.02)
+    limbs = shapely.buffer(shapely.MultiLineString([graph.nodes[e] for e in graph.edges]), 0.02)
     return shapely.union(limbs, shapely.box(0.5, -0.2, 0.8, 0.2))
 
 
 def test_label_markers_on_a_stick_figure():
-    nodes, edges = stick_figure()
+    graph = stick_figure()
     som = np.array(
         [
             [0.04, 0.085],
@@ -179,10 +180,12 @@ def test_label_markers_on_a_stick_figure():
             [0.6, -0.19],
         ]
     )
-    hull = _stick_hull(nodes, edges)
-    markers, flags, parts = label_markers(
-        som, nodes, edges, hull=hull, arm_rule="som", ankle_height=None, head_offset=None
+    hull = _stick_hull(graph)
+    thesis_knees = LabelRules(
+        knee_height=0.25, arm_rule="som", ankle_height=None, head_offset=None, hip_rule="ankle_knee"
     )
+    labelling = label_markers(som, graph, thesis_knees, hull=hull)
+    markers, flags, parts = labelling.markers, labelling.flags, labelling.parts
     assert not any(flags.values())
     np.testing.assert_allclose(markers["left_ankle"], [0.04, 0.09 - 0.04 * 0.04 / 0.295], atol=2e-3)
     assert markers["left_knee"][0] == pytest.approx(0.25, abs=0.003)
@@ -195,13 +198,10 @@ def test_label_markers_on_a_stick_figure():
 
 
 def test_label_markers_fills_a_missing_arm_from_the_other_side():
-    nodes, edges = stick_figure()
-    keep = ~((nodes[:, 1] < -0.15) & (nodes[:, 0] < 0.7))  # drop the right arm
-    index = np.cumsum(keep) - 1
-    edges = index[edges[keep[edges].all(axis=1)]]
-    nodes = nodes[keep]
-    hull = _stick_hull(nodes, edges)
-    markers, flags, _ = label_markers(np.array([[0.5, 0.0]]), nodes, edges, hull=hull)
+    graph = stick_figure()
+    graph = graph.subgraph(~((graph.nodes[:, 1] < -0.15) & (graph.nodes[:, 0] < 0.7)))  # no R arm
+    labelling = label_markers(np.array([[0.5, 0.0]]), graph, hull=_stick_hull(graph))
+    markers, flags = labelling.markers, labelling.flags
     for joint in ("elbow", "wrist"):
         assert FLAG_INFERRED in flags[f"right_{joint}"]
         assert FLAG_INFERRED not in flags[f"left_{joint}"]
@@ -223,8 +223,39 @@ def test_knee_above_a_short_leg_line_is_on_its_continuation():
 
 def test_across_body_is_a_fraction_of_the_way_to_the_side():
     hull = shapely.box(0.0, -0.2, 1.0, 0.1)  # (height, lateral): sides at -0.2 and +0.1
-    left = rules.across_body(hull, 0.5, 0.0, 1, fraction=0.4)
-    right = rules.across_body(hull, 0.5, 0.0, -1, fraction=0.4)
+    left = rules.across_body(hull, 0.5, 0.0, "left", fraction=0.4)
+    right = rules.across_body(hull, 0.5, 0.0, "right", fraction=0.4)
     np.testing.assert_allclose(left, [0.5, 0.04], atol=1e-3)
     np.testing.assert_allclose(right, [0.5, -0.08], atol=1e-3)
-    assert rules.across_body(hull, 0.5, 0.5, 1, fraction=0.4) is None  # midline outside the body
+    assert rules.across_body(hull, 0.5, 0.5, "left", fraction=0.4) is None  # midline outside
+    with pytest.raises(InputError, match="side"):
+        rules.across_body(hull, 0.5, 0.0, 1, fraction=0.4)
+
+
+def test_label_rules_are_frozen_checked_and_have_presets():
+    assert PRESETS == {"geomark": GEOMARK_RULES, "thesis": THESIS_RULES}
+    assert as_rules(None) is GEOMARK_RULES and as_rules("thesis") is THESIS_RULES
+    assert (THESIS_RULES.knee_height, THESIS_RULES.hip_height) == (0.25, 0.45)
+    assert THESIS_RULES.hip_rule == "ankle_knee" and THESIS_RULES.arm_rule == "som"
+    changed = THESIS_RULES.replace(knee_height=0.3)
+    assert changed.knee_height == 0.3 and changed.hip_rule == "ankle_knee"
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        GEOMARK_RULES.knee_height = 0.3
+    with pytest.raises(InputError, match="label rules"):
+        GEOMARK_RULES.replace(knee=0.3)
+    bad = [
+        ({"knee_height": 2.0}, r"expected knee_height in \(0, 1\), got 2.0"),
+        ({"hip_height": 0}, "hip_height"),
+        ({"ankle_height": -0.1}, "ankle_height"),
+        ({"head_offset": 1.0}, r"head_offset in \[0, 1\)"),
+        ({"arm_extension": float("inf")}, "arm_extension"),
+        ({"min_limb_length": "0.03"}, "min_limb_length"),
+        ({"knee_height": True}, "knee_height"),
+        ({"shoulder_rule": "top"}, "shoulder_rule one of 'axis', 'width', 'som', got 'top'"),
+        ({"leg_candidates": None}, "leg_candidates"),
+    ]
+    for change, message in bad:
+        with pytest.raises(InputError, match=message):
+            LabelRules(**change)
+    with pytest.raises(InputError, match="expected rules"):
+        as_rules({"knee_height": 0.3})

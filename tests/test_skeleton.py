@@ -128,3 +128,29 @@ def test_empty_hull_gives_an_empty_graph():
 def test_bad_parameters_raise(call, match):
     with pytest.raises(InputError, match=match):
         call()
+
+
+def _chain(start, end, step=0.005):
+    n = max(2, int(np.ceil(np.linalg.norm(np.subtract(end, start)) / step)) + 1)
+    return np.linspace(start, end, n)
+
+
+def test_limbs_run_from_extremities_and_spurs_are_dropped():
+    trunk = _chain((0.0, 0.0), (0.5, 0.0))  # a "Y": trunk and two branches
+    branches = [_chain((1.0, s * 0.2), (0.505, s * 0.005)) for s in (1, -1)]
+    spur = _chain((0.3, 0.01), (0.3, 0.005))  # a 0.005 long boundary-noise spur
+    chains = [trunk, *branches, spur]
+    offsets = np.cumsum([0] + [len(c) for c in chains])
+    edges = [(o + i, o + i + 1) for o, c in zip(offsets, chains) for i in range(len(c) - 1)]
+    # branches and spur joined to the trunk's top and to its node 60
+    edges += [(offsets[2] - 1, offsets[1] - 1), (offsets[3] - 1, offsets[1] - 1)]
+    edges += [(offsets[4] - 1, 60)]
+    graph = SkeletonGraph(np.concatenate(chains), edges)
+    limbs = graph.limbs(min_length=0.03)
+    ends = sorted(tuple(np.round(graph.nodes[limb[0]], 3)) for limb in limbs)
+    # the spur neither counts as a limb nor cuts the trunk at its junction
+    assert ends == [(0.0, 0.0), (1.0, -0.2), (1.0, 0.2)]
+    trunk_limb = next(limb for limb in limbs if graph.nodes[limb[0], 0] == 0.0)
+    assert len(trunk_limb) == len(trunk) - 1  # up to, not including, the junction
+    # without a minimum length the spur is a limb of its own
+    assert len(graph.limbs()) == 4

@@ -80,6 +80,7 @@ def test_estimator_matches_function():
     som = SOM1D(n_nodes=7, random_state=5).fit(points)
     nodes, labels = som_1d(points, n_nodes=7, rng=5)
     np.testing.assert_array_equal(som.nodes_, nodes)
+    assert som.links_.tolist() == [[i, i + 1] for i in range(6)]
     np.testing.assert_array_equal(som.labels_, labels)
     np.testing.assert_array_equal(som.predict(points), labels)
     assert som.quantization_error_ == pytest.approx(quantization_error(points, nodes))

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-from bodies import make_body
 
 from geomark.estimate import estimate_markers
+from geomark.synth.procedural import make_body
 from geomark.viz import PANELS, plot_stages
 
 
@@ -21,6 +21,7 @@ def test_plot_stages_draws_the_thesis_panels(stages_and_truth, tmp_path):
     fig = plot_stages(stages, truth=truth, path=path)
     assert [ax.get_title() for ax in fig.axes] == list(PANELS)
     assert "error vs truth: mean" in fig.get_suptitle()
+    assert fig.get_suptitle().startswith("maier2011 ")
     assert path.stat().st_size > 10_000
     with open(path, "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
@@ -33,7 +34,7 @@ def test_plot_stages_draws_the_thesis_panels(stages_and_truth, tmp_path):
     # the truth lands near the estimate in the normalised plane
     truth_line = next(line for line in markers_ax.lines if line.get_label() == "truth")
     drawn = np.column_stack([truth_line.get_ydata(), truth_line.get_xdata()])
-    assert np.median(np.linalg.norm(drawn - stages["markers2d"], axis=1)) < 0.05
+    assert np.median(np.linalg.norm(drawn - stages.markers2d, axis=1)) < 0.05
 
 
 def test_plot_stages_without_truth_or_path(stages_and_truth):

@@ -21,10 +21,9 @@ import numbers
 
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
-from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from .._validation import check_points
+from .._validation import check_points, check_rng
 from ..errors import InputError
 
 # Haykin's rule of thumb for the number of online steps (Neural Networks,
@@ -36,47 +35,19 @@ _CONVERGENCE_STEPS_PER_NODE = 500
 _CHUNK = 4096
 
 
-def som_1d(
-    points,
-    *,
-    n_nodes=22,
-    n_iter=None,
-    sigma0=None,
-    tau1=None,
-    learning_rate=(0.1, -0.1),
-    batch_size=256,
-    init="pca",
-    rng=None,
-):
+def som_1d(points, *, rng=None, **params):
     """Fit a 1-D self-organising map (a chain of nodes) to points.
 
     Parameters
     ----------
     points : (n, d) float
         Samples, e.g. projected body points in the thesis' normalised space.
-    n_nodes : int, optional
-        Nodes of the chain; the thesis uses 22 (its Fig. 50 analysis).
-    n_iter : int or None, optional
-        Online steps ``n`` of the thesis' eqs. 36-39, i.e. samples presented.  ``None`` uses
-        ``1000 + 500 * n_nodes`` (Haykin's rule of thumb).
-    sigma0 : float or None, optional
-        Initial neighbourhood width in lattice units; ``None`` uses
-        ``n_nodes / 2`` (the lattice radius).
-    tau1 : float or None, optional
-        Decay constant of the width sigma(n); ``None`` uses
-        ``n_iter / (4 ln sigma0)`` (at least ``n_iter / 4``), so that sigma
-        reaches one lattice unit a quarter of the way through (ordering) and
-        the rest refines the fit.
-    learning_rate : (2,) float, optional
-        ``(eta0, p)`` of ``eta(n) = eta0 n^p``; the thesis' ``(0.1, -0.1)``.
-    batch_size : int, optional
-        Samples per vectorised update.
-    init : {"pca", "random"} or (n_nodes, d) float, optional
-        ``"pca"`` spreads the nodes evenly along the first principal axis
-        between its 2nd and 98th percentiles, node 0 at the low end;
-        ``"random"`` starts from randomly drawn samples; an array is used as is.
     rng : int, numpy.random.Generator or None, optional
         Seed of the sample order (and of ``"random"`` initialisation).
+    **params
+        The parameters of :class:`SOM1D` (``n_nodes``, ``n_iter``, ``sigma0``,
+        ``tau1``, ``learning_rate``, ``batch_size``, ``init``), with its
+        defaults.
 
     Returns
     -------
@@ -104,17 +75,14 @@ def som_1d(
     True
     """
     points = _as_points(points)
-    nodes = _train(
-        points,
-        n_nodes=n_nodes,
-        n_iter=n_iter,
-        sigma0=sigma0,
-        tau1=tau1,
-        learning_rate=learning_rate,
-        batch_size=batch_size,
-        init=init,
-        rng=rng,
-    )
+    accepted = set(SOM1D._get_param_names()) - {"random_state"}
+    unknown = sorted(set(params) - accepted)
+    if unknown:
+        raise InputError(f"expected SOM parameters from {sorted(accepted)}, got {unknown}")
+    # the defaults are SOM1D's
+    params = SOM1D(**params).get_params()
+    del params["random_state"]
+    nodes = _train(points, rng=rng, **params)
     return nodes, _nearest(points, nodes)[1]
 
 
@@ -202,7 +170,7 @@ def node_count_sweep(points, n_nodes_values, *, n_runs=10, rng=None, **som_param
     points = _as_points(points)
     n_runs = _positive_int(n_runs, "n_runs")
     counts = np.array([_positive_int(k, "n_nodes") for k in n_nodes_values], dtype=np.int64)
-    seeds = _as_generator(rng).spawn(len(counts) * n_runs)
+    seeds = check_rng(rng).spawn(len(counts) * n_runs)
     qe = np.empty((len(counts), n_runs))
     te = np.empty((len(counts), n_runs))
     for i, k in enumerate(counts):
@@ -225,15 +193,36 @@ class SOM1D(TransformerMixin, BaseEstimator):
 
     Parameters
     ----------
-    n_nodes, n_iter, sigma0, tau1, learning_rate, batch_size, init
-        As in :func:`som_1d`.
+    n_nodes : int
+        Nodes of the chain; the thesis uses 22 (its Fig. 50 analysis).
+    n_iter : int or None
+        Online steps ``n`` of the thesis' eqs. 36-39, i.e. samples presented.  ``None`` uses
+        ``1000 + 500 * n_nodes`` (Haykin's rule of thumb).
+    sigma0 : float or None
+        Initial neighbourhood width in lattice units; ``None`` uses
+        ``n_nodes / 2`` (the lattice radius).
+    tau1 : float or None
+        Decay constant of the width sigma(n); ``None`` uses
+        ``n_iter / (4 ln sigma0)`` (at least ``n_iter / 4``), so that sigma
+        reaches one lattice unit a quarter of the way through (ordering) and
+        the rest refines the fit.
+    learning_rate : (2,) float
+        ``(eta0, p)`` of ``eta(n) = eta0 n^p``; the thesis' ``(0.1, -0.1)``.
+    batch_size : int
+        Samples per vectorised update.
+    init : {"pca", "random"} or (n_nodes, d) float
+        ``"pca"`` spreads the nodes evenly along the first principal axis
+        between its 2nd and 98th percentiles, node 0 at the low end;
+        ``"random"`` starts from randomly drawn samples; an array is used as is.
     random_state : int, numpy.random.Generator, numpy.random.RandomState or None
         Seed; a RandomState (as scikit-learn passes) is turned into a seed.
 
     Attributes
     ----------
     nodes_ : (n_nodes, d) float
-        Node positions in lattice order; links are ``(i, i + 1)``.
+        Node positions in lattice order.
+    links_ : (n_nodes - 1, 2) int
+        The lattice's links ``(i, i + 1)``.
     labels_ : (n,) int
         Nearest node of each training sample.
     quantization_error_ : float
@@ -275,20 +264,11 @@ class SOM1D(TransformerMixin, BaseEstimator):
     def fit(self, X, y=None):
         """Fit the map to ``X`` (n, d); ``y`` is ignored."""
         X = validate_data(self, X, dtype=np.float64)
-        rng = _as_generator(self.random_state)
-        nodes = _train(
-            X,
-            n_nodes=self.n_nodes,
-            n_iter=self.n_iter,
-            sigma0=self.sigma0,
-            tau1=self.tau1,
-            learning_rate=self.learning_rate,
-            batch_size=self.batch_size,
-            init=self.init,
-            rng=rng,
-        )
+        params = self.get_params()
+        nodes = _train(X, rng=check_rng(params.pop("random_state")), **params)
         d1, labels, second = _nearest(X, nodes, two=True)
         self.nodes_ = nodes
+        self.links_ = np.column_stack([np.arange(len(nodes) - 1), np.arange(1, len(nodes))])
         self.labels_ = labels
         self.quantization_error_ = float(d1.mean())
         self.topographic_error_ = (
@@ -332,7 +312,7 @@ def _train(points, *, n_nodes, n_iter, sigma0, tau1, learning_rate, batch_size, 
         raise InputError(
             f"expected learning_rate as (eta0, power), got {learning_rate!r}"
         ) from None
-    rng = _as_generator(rng)
+    rng = check_rng(rng)
 
     nodes = _initial_nodes(points, n_nodes, init, rng)
     lattice = np.arange(n_nodes, dtype=np.float64)
@@ -418,14 +398,3 @@ def _positive_int(value, name):
     if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < 1:
         raise InputError(f"expected {name} as a positive int, got {value!r}")
     return int(value)
-
-
-def _as_generator(rng):
-    """A Generator from an int, a Generator, None or a RandomState.
-
-    A RandomState (what :func:`sklearn.utils.check_random_state` returns)
-    yields a seed, so scikit-learn's ``random_state`` conventions hold.
-    """
-    if rng is None or isinstance(rng, (numbers.Integral, np.random.Generator)):
-        return np.random.default_rng(rng)
-    return np.random.default_rng(check_random_state(rng).randint(2**31 - 1))

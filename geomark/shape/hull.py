@@ -150,16 +150,9 @@ def prune_nodes(nodes, hull):
 def prune_links(nodes, links, hull):
     """Which links have their midpoint inside (or on) the hull; the thesis drops the others.
 
-    Parameters
-    ----------
-    nodes : (k, 2) float
-    links : (m, 2) int
-        Node index pairs; for the 1-D SOM lattice ``(i, i + 1)``.
-    hull : shapely Polygon or MultiPolygon
-
-    Returns
-    -------
-    keep : (m,) bool
+    ``nodes`` and ``hull`` are as for :func:`prune_nodes`; ``links`` (m, 2)
+    int are node index pairs (for the 1-D SOM lattice ``(i, i + 1)``). Returns
+    ``keep``, (m,) bool.
 
     Examples
     --------

@@ -19,6 +19,7 @@ import shapely
 from scipy.spatial import Voronoi, cKDTree
 
 from ..errors import InputError
+from .polyline import polyline_length
 
 
 @dataclasses.dataclass
@@ -119,6 +120,51 @@ class SkeletonGraph:
     def polylines(self):
         """Node coordinates along each branch of :meth:`paths`: list of (p, 2) float."""
         return [self.nodes[branch] for branch in self.paths()]
+
+    def limbs(self, *, min_length=0.0):
+        """Paths from each extremity to the first junction: the graph's limbs.
+
+        Parameters
+        ----------
+        min_length : float
+            Limbs shorter than this that end at a junction are spurs: they are
+            dropped and the graph is walked again without them (so a spur
+            does not cut a real limb short); short paths that end nowhere
+            are specks and are left out.
+
+        Returns
+        -------
+        list of (j,) int
+            Node indices of each limb, from the extremity (degree 1) inwards,
+            not including the junction it ends at; in the order of their
+            extremities.
+
+        Examples
+        --------
+        >>> g = SkeletonGraph(np.array([[0.0, 0], [1, 0], [2, 0], [1, 1]]),
+        ...                   np.array([[0, 1], [1, 2], [1, 3]]))
+        >>> [limb.tolist() for limb in g.limbs()]
+        [[0], [2], [3]]
+        """
+        loops = self.edges[:, 0] == self.edges[:, 1]
+        alive = np.ones(len(self.nodes), dtype=bool)
+        while True:
+            graph = SkeletonGraph(self.nodes, self.edges[alive[self.edges].all(axis=1) & ~loops])
+            adjacency, degree = graph.adjacency(), graph.degree()
+            walks = [
+                _walk(adjacency, degree, start) for start in np.flatnonzero(alive & (degree == 1))
+            ]
+            spurs = [
+                path
+                for path, at_junction in walks
+                if at_junction and polyline_length(self.nodes[path]) < min_length
+            ]
+            if not spurs:
+                return [
+                    path for path, _ in walks if polyline_length(self.nodes[path]) >= min_length
+                ]
+            for path in spurs:
+                alive[path] = False
 
     def subgraph(self, keep):
         """The graph on the nodes where ``keep`` (k,) bool is true, reindexed."""
@@ -256,6 +302,21 @@ def voronoi_medial_axis(hull, *, spacing=0.005, prune=0.025):
     graph = SkeletonGraph(diagram.vertices, ridges, radius)
     graph = graph.subgraph(graph.degree() > 0)
     return _prune_spurs(graph, prune)
+
+
+def _walk(adjacency, degree, start):
+    """(path, ends_at_junction): follow degree-2 nodes from an extremity."""
+    path, previous, current = [start], -1, start
+    while True:
+        following = [n for n in adjacency[current] if n != previous]
+        if len(following) != 1:
+            return np.array(path, dtype=np.intp), False
+        previous, current = current, following[0]
+        if degree[current] > 2:
+            return np.array(path, dtype=np.intp), True
+        path.append(current)
+        if degree[current] == 1:
+            return np.array(path, dtype=np.intp), False
 
 
 def _prune_spurs(graph, reach):
