@@ -53,8 +53,8 @@ def truth_markers(landmarks, *, scan=""):
     Raises
     ------
     LandmarkError
-        Naming every landmark that is needed but missing, and the marker it is
-        needed for.
+        Naming every landmark that is needed but missing (or not finite), and
+        the marker it is needed for; or when ``landmarks`` is not a mapping.
 
     Examples
     --------
@@ -64,7 +64,7 @@ def truth_markers(landmarks, *, scan=""):
     [72, 44, -60]
     """
     if not isinstance(landmarks, Landmarks):
-        landmarks = Landmarks(dict(landmarks))
+        landmarks = Landmarks(landmarks)  # checks it is a mapping of finite (3,) values
     _check_required(landmarks)
     get = landmarks.points.__getitem__
     markers = {}
@@ -150,11 +150,17 @@ def shoulder_joint_centre(acromion, humeral_lateral_epicondyle):
 
 
 def _check_required(landmarks):
-    absent = {}
+    # Landmarks are checked finite when built; their points may be changed since,
+    # and a NaN landmark would give a null marker instead of an error.
+    absent, bad = {}, {}
     for marker, names in required_landmarks().items():
         for name in names:
-            if name not in landmarks.points:
+            value = landmarks.points.get(name)
+            if value is None:
                 absent.setdefault(name, []).append(marker)
-    if absent:
-        details = "; ".join(f"{name} (for {', '.join(m)})" for name, m in absent.items())
-        raise LandmarkError(f"expected the landmarks the truth markers need, missing: {details}")
+            elif not np.isfinite(np.asarray(value, dtype=np.float64)).all():
+                bad.setdefault(name, []).append(marker)
+    for problems, what in ((absent, "missing"), (bad, "not finite")):
+        if problems:
+            details = "; ".join(f"{name} (for {', '.join(m)})" for name, m in problems.items())
+            raise LandmarkError(f"expected the landmarks the truth markers need, {what}: {details}")

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 import trimesh
-from generic import constructed_landmarks
+from generic import SAMPLES, constructed_landmarks
 
 from geomark import MARKER_NAMES, MarkerSet, read_landmarks, read_markers, read_scan, write_markers
 from geomark.io import (
@@ -125,3 +125,18 @@ def test_marker_json_follows_the_contract():
     assert list(data["markers"]) == list(MARKER_NAMES)
     assert data["markers"]["head"] == [None, None, None]
     assert np.isnan(MarkerSet.from_dict(data)["head"]).all()
+
+
+@pytest.mark.parametrize("fmt", ["ply-binary", "ply-ascii", "pcd-binary", "pcd-ascii"])
+def test_own_readers_agree_with_open3d_the_reference(tmp_path, fmt):
+    # geomark parses PLY and PCD itself (to check counts against data, which
+    # Open3D does not); on valid files Open3D's reading is the reference
+    import open3d as o3d
+
+    sample = read_scan(SAMPLES / "subject_003.ply").points[::7]
+    suffix, encoding = fmt.split("-")
+    path = tmp_path / f"s.{suffix}"
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample))
+    o3d.io.write_point_cloud(str(path), cloud, write_ascii=encoding == "ascii")
+    reference = np.asarray(o3d.io.read_point_cloud(str(path)).points)
+    np.testing.assert_array_equal(read_scan(path).points, reference)
