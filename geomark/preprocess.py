@@ -3,8 +3,14 @@
 Everything downstream works on :class:`PreparedScan.points`: millimetres in the
 CAESAR frame (z up, x towards the subject's left, y towards the subject's
 back) with the floor at z = 0. The :class:`Frame` found here maps results back
-to the input's own frame and units. Open3D is used here and in :mod:`geomark.io`
-only.
+to the input's own frame and units. Before anything is returned the cloud
+must be one whole standing person (:func:`check_whole_person`): two people,
+a scan cut at the knees or at the neck are refused with a one-line
+:class:`~geomark.errors.NotAHumanScanError` rather than answered with markers
+on the wrong limbs. Open3D is used here and in :mod:`geomark.io` only; the
+voxel thinning and the plane RANSAC are geomark's own, checked against
+Open3D's in the tests and timed beside them by
+``benchmarks/bench_preprocess.py``.
 """
 
 from __future__ import annotations
@@ -12,27 +18,48 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial import ConvexHull
 
 from ._validation import check_points, check_rng
 from .errors import InputError, NotAHumanScanError
-
-#: Millimetres per unit.
-UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
-
-#: Plausible statures of a standing adult, mm; used to detect units and reject
-#: clouds that cannot be a person.
-STATURE_RANGE_MM = (800.0, 2500.0)
-
-#: Height of the standing surface below the scanner origin per CAESAR site, mm.
-#: DESIGN.md quotes thesis Table 8 as ≈ 992–1000 mm; the per-site split here is
-#: ASSUMED (not read from the table) and must be checked against the thesis
-#: before it is relied on for real CAESAR files. geomark.synth uses the same
-#: values, so synthetic scans and this option agree.
-SITE_PLATFORM_OFFSETS = {"north_america": 992.0, "italy": 1000.0, "netherlands": 996.0}
+from .units import SITE_PLATFORM_OFFSETS, STATURE_RANGE_MM, UNIT_SCALE, check_units
 
 #: Fewer points than this cannot describe a standing body well enough.
 MIN_POINTS = 1000
+
+#: A standing body's head and neck fill at least this fraction of its height
+#: above the shoulders (0.16–0.18 on every shipped sample, rotated, thinned
+#: or noisy); a scan cut at the neck keeps at most ~0.06.
+HEAD_FRACTION = 0.1
+
+#: Over the feet a standing body's horizontal section covers 2.4–3.3 times the
+#: area it covers through the shanks (convex hulls); a scan cut through the
+#: shanks, the knees or the thighs has at most 0.86 of the area above it there.
+FOOT_AREA_RATIO = 1.5
+
+#: Pieces of a section at head or chest height holding at least this share of
+#: its points and :data:`SECOND_BODY_MM` away from the largest are separate
+#: bodies: an arm, a hand or stray returns hold far fewer, and two torsos
+#: (~250 mm deep) or heads cannot be closer, while the tops of the two
+#: shoulders of a scan cut at the shoulders are.
+SECOND_BODY_SHARE = 0.25
+SECOND_BODY_MM = 300.0
+
+#: A plane holding this share of the points is a floor (see :func:`crop_large_floor`).
+FLOOR_SHARE = 0.2
+
+#: Floor kept around the body's foot print, mm: a platform-sized patch.
+FLOOR_KEEP_RADIUS_MM = 500.0
+
+#: Clouds wider than this (input units) are refused outright: a person is
+#: 2.5e9 units tall in nanometres, and the squares of larger coordinates
+#: overflow the principal axes.
+MAX_SPAN = 1e12
+
+#: Units a long axis outside every :data:`~geomark.units.UNIT_SCALE` reading is
+#: tested in, for the message only (mm per unit).
+_OTHER_UNITS = {"inches": 25.4, "feet": 304.8, "kilometres": 1e6, "micrometres": 1e-3}
 
 
 @dataclasses.dataclass
@@ -97,7 +124,8 @@ class PreparedScan:
     stature : float
         Floor to the highest point, mm.
     removed : dict of str to int
-        Points removed by each step.
+        Points removed by each step (``"floor"``: a large floor cropped, when
+        there was one; ``"voxel"``, ``"outliers"``, ``"platform"``).
     """
 
     points: np.ndarray
@@ -120,6 +148,12 @@ def prepare_scan(
     rng=None,
 ):
     """Bring a scan to millimetres in the CAESAR frame with the floor at z = 0.
+
+    In order: a large floor around the person is cropped to a platform-sized
+    patch (:func:`crop_large_floor`), units are read, the size and shape
+    checked (:func:`check_body_shape`), points thinned and outliers dropped,
+    the up direction found, the platform or floor removed, the front found,
+    and the result checked to be one whole person (:func:`check_whole_person`).
 
     Parameters
     ----------
@@ -157,7 +191,8 @@ def prepare_scan(
     Raises
     ------
     NotAHumanScanError
-        Too few points, or a size or shape no standing person has.
+        Too few points, a size or shape no standing person has, more than one
+        person, or a scan without feet or without a head.
     """
     points, declared = _scan_points_and_units(scan)
     rng = check_rng(rng)
@@ -165,13 +200,13 @@ def prepare_scan(
         raise NotAHumanScanError(
             f"expected at least {MIN_POINTS} points for a body scan, got {len(points)}"
         )
-    units = units or declared or detect_units(points)
-    if units not in UNIT_SCALE:
-        raise InputError(f"expected units 'mm', 'cm' or 'm', got {units!r}")
+    _check_extent(points)
+    points, floor_removed = crop_large_floor(points, units=units or declared)
+    units = check_units(units or declared or detect_units(points))
     scale = UNIT_SCALE[units]
     mm = points * scale
     check_body_shape(mm)
-    removed = {}
+    removed = {"floor": floor_removed} if floor_removed else {}
     keep = np.ones(len(mm), dtype=bool)
     if voxel_size:
         keep = voxel_downsample_mask(mm, voxel_size)
@@ -218,14 +253,16 @@ def prepare_scan(
             f"expected at least {MIN_POINTS} body points after removing the platform and "
             f"outliers, got {len(prepared)}"
         )
+    # 99.99th percentile, not the maximum: a stray return surviving next to the
+    # head must not add centimetres; on a dense scan this reads ~1–2 mm low.
+    stature = float(np.percentile(prepared[:, 2], 99.99))
+    check_whole_person(prepared, stature=stature)
     return PreparedScan(
         points=prepared,
         frame=frame,
         confidence=confidence,
         units=units,
-        # 99.99th percentile, not the maximum: a stray return surviving next to the
-        # head must not add centimetres; on a dense scan this reads ~1–2 mm low.
-        stature=float(np.percentile(prepared[:, 2], 99.99)),
+        stature=stature,
         removed=removed,
     )
 
@@ -240,13 +277,18 @@ def detect_units(points):
         scan in kilometres, a toy, a building.
     """
     length = _principal_extents(_every_kth(check_points(points)))[0]
+    low, high = STATURE_RANGE_MM
     for units, scale in UNIT_SCALE.items():
-        low, high = STATURE_RANGE_MM
         if low <= length * scale <= high:
             return units
+    fits = [name for name, scale in _OTHER_UNITS.items() if low <= length * scale <= high]
+    if fits:
+        guess = f"{fits[0]}? convert to mm, cm or m"
+    else:
+        guess = "a part of a body?" if length * max(UNIT_SCALE.values()) < low else "a building?"
     raise NotAHumanScanError(
         f"expected a standing person 0.8–2.5 m tall in mm, cm or m, got a long axis of "
-        f"{length:.4g} units (kilometres? a part of a body?)"
+        f"{length:.4g} units ({guess})"
     )
 
 
@@ -273,17 +315,125 @@ def check_body_shape(points_mm):
     # happens to pick, its spread along any axis does not.
     spread = np.sqrt(np.linalg.eigvalsh(np.cov((points_mm - points_mm.mean(axis=0)).T)))[::-1]
     if spread[1] > 0.75 * spread[0]:
+        # two people side by side are as broad as a blob, and either of the
+        # two long axes may be their vertical: say so when, standing on one
+        # of them, the sections at head and chest height show two bodies
+        axes = np.linalg.eigh(np.cov((points_mm - points_mm.mean(axis=0)).T))[1]
+        for axis in axes[:, 1:].T:
+            up = find_up(points_mm, axis=axis)[0]
+            horizontal = np.linalg.svd(np.eye(3) - np.outer(up, up))[0][:, :2]
+            _check_one_body(_by_height(np.c_[points_mm @ horizontal, points_mm @ up]))
         raise NotAHumanScanError(
             f"expected a body longer than it is broad, got extents {length:.0f} × {breadth:.0f} "
             f"× {depth:.0f} mm (a box or a blob?)"
         )
 
 
+def check_whole_person(points, *, stature=None):
+    """Raise :class:`NotAHumanScanError` unless a prepared cloud is one whole standing person.
+
+    ``points`` are in the CAESAR frame (mm, z up, floor removed). Three things
+    every standing body shows, measured in proportion to its own height so
+    that they hold for any stature and build:
+
+    * one body: the horizontal sections at head and chest height are one
+      piece each (two people side by side or one behind the other show two
+      pieces of similar size there; a stray blob or a detached hand is small
+      or elsewhere);
+    * a head: the top :data:`HEAD_FRACTION` of the height at least is
+      narrower than half the upper body's greatest breadth (a scan cut at the
+      neck or the shoulders reaches that breadth within centimetres of its
+      top);
+    * feet: the lowest section, over the feet, covers at least
+      :data:`FOOT_AREA_RATIO` times the area of the section through the
+      shanks (a scan cut through the legs or the torso has a lowest section
+      no larger than the one above it).
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    stature : float, optional
+        Floor to the top of the head, mm; by default the 99.99th percentile of z.
+    """
+    points = _by_height(np.asarray(points, dtype=np.float64))
+    if stature is None:
+        stature = float(np.percentile(points[:, 2], 99.99))
+    _check_one_body(points, stature)
+    low = float(np.percentile(points[:, 2], 0.05))
+    height = stature - low
+    breadths = [
+        (f, _breadth(_slab(points, low + f * height, 0.01 * height)))
+        for f in np.arange(0.6, 0.995, 0.02)
+    ]
+    widest = max(b for _, b in breadths)
+    shoulders, broad = max((f, b) for f, b in breadths if b > 0.5 * widest)
+    if 1.0 - shoulders < HEAD_FRACTION:
+        raise NotAHumanScanError(
+            f"expected a head above the shoulders, got a section {broad:.0f} mm broad "
+            f"{(1.0 - shoulders) * height:.0f} mm below the top (head cut off?)"
+        )
+    feet = _section_area(_slab(points, low + 0.0125 * height, 0.0125 * height))
+    shanks = _section_area(_slab(points, low + 0.1 * height, 0.02 * height))
+    if feet < FOOT_AREA_RATIO * shanks:
+        raise NotAHumanScanError(
+            f"expected feet on the floor, got a lowest section of {feet / 100:.0f} cm² against "
+            f"{shanks / 100:.0f} cm² {0.1 * height:.0f} mm higher (legs cut off?)"
+        )
+
+
+def crop_large_floor(points, *, units=None):
+    """Drop most of a large floor plane around a person: ``(points, n_removed)``.
+
+    A person standing on a floor much larger than a scanner platform (a room
+    scan, 3 × 3 m) holds a plane with a large share of the points; the body's
+    size and shape, its principal axes and the units cannot be read until it
+    is gone. When one plane holds at least :data:`FLOOR_SHARE` of the points
+    and is broader than half the height of what stands on it, the floor
+    points farther than :data:`FLOOR_KEEP_RADIUS_MM` from the body's foot
+    print are dropped, with everything below the plane; the patch left under
+    the feet is then found and removed like a platform (:func:`find_floor`).
+    Otherwise ``points`` come back unchanged. Deterministic (no RANSAC): the
+    plane is sought along the principal and input axes and refined by least
+    squares.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        In the input's units.
+    units : str, optional
+        The input's units when known; else detected from what stands on the plane.
+    """
+    plane = _dominant_plane(points)
+    if plane is None:
+        return points, 0
+    normal, offset, band = plane
+    distance = points @ normal - offset
+    body = distance > 3.0 * band
+    if body.sum() < 0.5 * (distance < -3.0 * band).sum():
+        normal, distance, body = -normal, -distance, distance < -3.0 * band
+    on_plane = np.abs(distance) <= 3.0 * band
+    if body.sum() < MIN_POINTS:
+        return points, 0  # a plane and little else: for check_body_shape to refuse
+    length = _principal_extents(_every_kth(points[body]))[0]
+    inplane = _principal_extents(_every_kth(points[on_plane]))[:2]
+    if on_plane.mean() < FLOOR_SHARE or inplane.min() < 0.5 * length:
+        return points, 0
+    scale = UNIT_SCALE[check_units(units or detect_units(points[body]))]
+    centre = points[body].mean(axis=0)
+    offsets = points - centre
+    radial = np.linalg.norm(offsets - np.outer(offsets @ normal, normal), axis=1)
+    keep = body | (on_plane & (radial * scale <= FLOOR_KEEP_RADIUS_MM))
+    return points[keep], int((~keep).sum())
+
+
 def voxel_downsample_mask(points, voxel_size):
     """(n,) bool : keep one point per voxel of ``voxel_size`` (the first one seen).
 
-    Keeping original points (rather than voxel centroids, as Open3D does)
-    leaves every kept coordinate a real measurement.
+    Keeping original points (rather than voxel centroids, as Open3D's
+    ``voxel_down_sample`` does) leaves every kept coordinate a real
+    measurement; the tests check it keeps about as many points as Open3D, and
+    ``benchmarks/bench_preprocess.py`` times both (on 250 k points, faster at
+    5 mm, slower at 10 mm).
     """
     keys = _voxel_keys(np.asarray(points, dtype=np.float64), float(voxel_size))
     _, first = np.unique(keys, return_index=True)
@@ -344,16 +494,17 @@ def statistical_outlier_mask(points, *, n_neighbors=16, std_ratio=3.0):
     return mask
 
 
-def find_up(points_mm):
+def find_up(points_mm, *, axis=None):
     """Up direction of a standing body, and a confidence in [0, 1].
 
-    The long principal axis is vertical; its sign comes from the ends: the
-    feet end is wide (two feet ~25 cm long, 20–40 cm apart), the head end a
-    narrow cap.
+    The long principal axis (or ``axis``, when given) is vertical; its sign
+    comes from the ends: the feet end is wide (two feet ~25 cm long, 20–40 cm
+    apart), the head end a narrow cap.
     """
     points_mm = _every_kth(points_mm, 50_000)
     centred = points_mm - points_mm.mean(axis=0)
-    axis = np.linalg.eigh(np.cov(centred.T))[1][:, -1]
+    if axis is None:
+        axis = np.linalg.eigh(np.cov(centred.T))[1][:, -1]
     h = centred @ axis
     lo, hi = np.percentile(h, [0.1, 99.9])
     band = 0.04 * (hi - lo)
@@ -512,9 +663,11 @@ def ransac_plane(points, *, threshold, n_iter=300, rng=None):
     """Plane through most points by RANSAC: ``(a, b, c, d)`` with ax+by+cz+d=0, inlier indices.
 
     Vectorised over all candidate planes at once and seeded by ``rng``, so it
-    is deterministic (Open3D's ``segment_plane``, the reference the tests
-    compare with, runs its iterations in parallel threads and is not). The
-    winning plane is refitted to its inliers by least squares.
+    is deterministic. Open3D's ``segment_plane``, the reference the tests
+    compare with, is deterministic too once ``open3d.utility.random.seed`` is
+    set (with 1 or 2 threads), finds the same platform, and takes ~11× as
+    long on one core (``benchmarks/bench_preprocess.py``). The winning plane
+    is refitted to its inliers by least squares.
     """
     points = np.asarray(points, dtype=np.float64)
     rng = check_rng(rng)
@@ -553,6 +706,133 @@ def _is_platform_face(points, normal, *, min_length=400.0, cell=20.0, min_cover=
     occupied = len(np.unique(cells[:, 0] * (cells[:, 1].max() + 1) + cells[:, 1]))
     spanned = ConvexHull(coords).volume / cell**2 + extent.sum() / cell
     return occupied / spanned >= min_cover
+
+
+def _check_extent(points):
+    """Refuse clouds no unit makes a person of, before their squares overflow the PCA."""
+    span = float(np.ptp(points, axis=0).max())
+    if span == 0.0:
+        raise NotAHumanScanError(
+            f"expected a body scan, got {len(points)} points all at one position"
+        )
+    if not np.isfinite(span) or span > MAX_SPAN:
+        raise NotAHumanScanError(
+            f"expected a body scan, got a cloud {span:.3g} units across (no unit makes that "
+            "a person)"
+        )
+
+
+def _check_one_body(points, stature=None):
+    """Raise unless the sections at head and chest height are each one piece.
+
+    ``points`` : z up, sorted by z (:func:`_by_height`).
+    """
+    low = float(np.percentile(points[:, 2], 0.05))
+    if stature is None:
+        stature = float(np.percentile(points[:, 2], 99.99))
+    height = stature - low
+    for name, fraction in (("head", 0.93), ("chest", 0.75)):
+        section = _slab(points, low + fraction * height, 0.015 * height)
+        if len(section) < 20:
+            continue
+        labels = _pieces(section[:, :2])
+        sizes = np.bincount(labels)
+        pieces = np.flatnonzero(sizes >= SECOND_BODY_SHARE * len(section))
+        if len(pieces) < 2:
+            continue
+        centres = np.array([section[labels == k, :2].mean(axis=0) for k in pieces])
+        apart = np.linalg.norm(centres - centres[np.argmax(sizes[pieces])], axis=1)
+        if (apart >= SECOND_BODY_MM).any():
+            raise NotAHumanScanError(
+                f"expected one standing person, got {1 + int((apart >= SECOND_BODY_MM).sum())} "
+                f"separate bodies {apart.max():.0f} mm apart at {name} height (two people?)"
+            )
+
+
+def _by_height(points, target=30_000):
+    """An evenly strided subsample sorted by z: sections of 30,000 points of a
+    body still hold hundreds of points each, and sorted ones are cut by bisection."""
+    points = _every_kth(points, target)
+    return points[np.argsort(points[:, 2], kind="stable")]
+
+
+def _slab(points, z, half):
+    """The points of z-sorted ``points`` within ``half`` of height ``z``."""
+    lo, hi = np.searchsorted(points[:, 2], [z - half, z + half], side="left")
+    return points[lo:hi]
+
+
+def _pieces(xy, cell=40.0):
+    """(n,) int : connected piece of each point of a section (8-connected ``cell``-mm cells)."""
+    cells = np.floor((xy - xy.min(axis=0)) / cell).astype(np.int64)
+    grid = np.zeros(cells.max(axis=0) + 1, dtype=bool)
+    grid[cells[:, 0], cells[:, 1]] = True
+    labels, _ = ndimage.label(grid, structure=np.ones((3, 3)))
+    return labels[cells[:, 0], cells[:, 1]] - 1
+
+
+def _main_pieces(xy, share=0.1):
+    """The points of a section's pieces holding at least ``share`` of the largest one's."""
+    if len(xy) < 20:
+        return xy
+    labels = _pieces(xy)
+    sizes = np.bincount(labels)
+    return xy[sizes[labels] >= share * sizes.max()]
+
+
+def _breadth(section):
+    """Robust (1–99 %) extent of a section's points along their principal axis, mm."""
+    xy = _main_pieces(section[:, :2])
+    if len(xy) < 20:
+        return 0.0
+    centred = xy - xy.mean(axis=0)
+    axis = np.linalg.eigh(np.cov(centred.T))[1][:, -1]
+    lo, hi = np.percentile(centred @ axis, [1.0, 99.0])
+    return float(hi - lo)
+
+
+def _section_area(section):
+    """Area of the convex hull of a section's main pieces, mm² (0 when degenerate)."""
+    xy = _main_pieces(section[:, :2])
+    if len(xy) < 20 or np.linalg.matrix_rank(xy - xy.mean(axis=0)) < 2:
+        return 0.0
+    return float(ConvexHull(xy).volume)
+
+
+def _dominant_plane(points):
+    """(normal, offset, band) of a plane holding :data:`FLOOR_SHARE` of the points, or None.
+
+    Each principal and input axis is tried as the normal: the densest band
+    across it (5 % of the cloud's size wide, so a floor a few degrees off the
+    axis falls in it), when it holds that share, is refitted by least squares
+    in ever narrower bands down to ``band`` (0.4 % of the size, ~12 mm across
+    a 3 m room). 10,000 points tell a fifth of a cloud from less.
+    """
+    sample = _every_kth(points, 10_000)
+    size = float(_principal_extents(sample)[0])
+    if size == 0.0:
+        return None
+    band = 0.004 * size
+    centred = sample - sample.mean(axis=0)
+    axes = np.c_[np.linalg.eigh(np.cov(centred.T))[1], np.eye(3)]
+    best = None
+    for normal in axes.T:
+        h = sample @ normal
+        counts, edges = np.histogram(h, bins=max(1, int(np.ptp(h) / (0.05 * size))))
+        if counts.max() < FLOOR_SHARE * len(sample):
+            continue
+        offset = float(edges[np.argmax(counts)] + edges[np.argmax(counts) + 1]) / 2.0
+        for width in (0.025 * size, 0.01 * size, band, band):
+            near = sample[np.abs(sample @ normal - offset) <= width]
+            if len(near) < 3:
+                break
+            centre = near.mean(axis=0)
+            normal = np.linalg.eigh(np.cov((near - centre).T))[1][:, 0]
+            offset = float(centre @ normal)
+        share = float(np.mean(np.abs(sample @ normal - offset) <= band))
+        if share >= FLOOR_SHARE and (best is None or share > best[0]):
+            best = (share, normal, offset)
+    return None if best is None else (best[1], best[2], band)
 
 
 def _open3d():

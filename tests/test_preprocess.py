@@ -2,8 +2,8 @@ import json
 
 import numpy as np
 import pytest
-from bodies import make_body
 from generic import SAMPLES, rotation_z
+from scipy.spatial import cKDTree
 
 from geomark import NotAHumanScanError, Scan, prepare_scan, read_scan
 from geomark.preprocess import (
@@ -13,6 +13,7 @@ from geomark.preprocess import (
     statistical_outlier_mask,
     voxel_downsample_mask,
 )
+from geomark.synth.procedural import make_body
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +83,9 @@ def test_density_filter_agrees_with_open3d_statistical_filter():
     ours, reference = density_outlier_mask(noisy.points), statistical_outlier_mask(noisy.points)
     # both keep the body and drop the stray returns far from it
     assert ours[~is_outlier].mean() > 0.999 and reference[~is_outlier].mean() > 0.999
-    far = is_outlier & (np.abs(noisy.points[:, 1]) > 300)
+    gap, _ = cKDTree(noisy.points[~is_outlier]).query(noisy.points[is_outlier])
+    far = np.flatnonzero(is_outlier)[gap > 60.0]
+    assert len(far) > 100
     assert (~ours[far]).mean() > 0.95 and (~reference[far]).mean() > 0.95
     assert (ours == reference).mean() > 0.99
 
@@ -114,14 +117,15 @@ def test_scan_units_are_used(body):
         (lambda r: np.c_[r.uniform(0, [1700, 600], (5000, 2)), np.zeros(5000)], "depth"),
         (lambda r: r.normal(size=(5000, 3)) * [1e-4, 1e-4, 1.7e-3], "0.8–2.5 m"),
         (lambda r: r.normal(size=(500, 3)) * 500, "at least 1000"),
+        (lambda r: np.full((5000, 3), 7.0), "all at one position"),
+        (lambda r: r.normal(size=(5000, 3)) * [1e299, 1e299, 1e300], "no unit makes that"),
+        (lambda r: r.normal(size=(5000, 3)) * [1e5, 1e5, 1e6], "a building"),
     ],
-    ids=["cube", "plane", "kilometres", "too_few"],
+    ids=["cube", "plane", "kilometres", "too_few", "one_point", "astronomical", "building"],
 )
 def test_clouds_that_are_not_people_are_refused(make, match):
     with pytest.raises(NotAHumanScanError, match=match):
         prepare_scan(make(np.random.default_rng(0)))
-
-
 
 
 @pytest.mark.parametrize("stem", ["subject_000", "subject_002", "subject_004"])
@@ -162,3 +166,40 @@ def test_ransac_plane_agrees_with_open3d_segment_plane():
     assert (inliers < len(plane)).mean() > 0.95  # the inliers are the plane's points
     again, _ = ransac_plane(points, threshold=8.0, rng=0)
     np.testing.assert_array_equal(again * np.sign(again[2]), ours)
+
+
+def test_voxel_downsampling_agrees_with_open3d(body):
+    import open3d as o3d
+
+    keep = voxel_downsample_mask(body.points, 10.0)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(body.points))
+    centroids = np.asarray(cloud.voxel_down_sample(10.0).points)
+    # Open3D keeps one centroid per voxel on a grid shifted by half a voxel:
+    # about as many voxels, each centroid within a voxel's diagonal of a kept point
+    assert abs(keep.sum() - len(centroids)) < 0.1 * len(centroids)
+    gap, _ = cKDTree(body.points[keep]).query(centroids)
+    assert gap.max() < 10.0 * np.sqrt(3.0)
+
+
+def test_platform_search_finds_the_same_floor_with_open3d_segment_plane(monkeypatch):
+    # the pipeline's own RANSAC against Open3D's, both peeling the planes of
+    # subject_002's platform (seen by its side walls) the same way
+    import open3d as o3d
+
+    from geomark import preprocess
+
+    points = read_scan(SAMPLES / "subject_002.ply").points[::2]
+    up = np.array([0.0, 0.0, 1.0])
+    ours = preprocess.find_floor(points, up, rng=0)
+
+    def segment_plane(pts, *, threshold, rng):
+        o3d.utility.random.seed(0)
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        model, inliers = cloud.segment_plane(threshold, 3, 300)
+        return np.asarray(model), np.asarray(inliers)
+
+    monkeypatch.setattr(preprocess, "ransac_plane", segment_plane)
+    theirs = preprocess.find_floor(points, up, rng=0)
+    assert ours[0] == pytest.approx(-1000.0, abs=3.0)
+    assert ours[0] == pytest.approx(theirs[0], abs=1.0)
+    assert (ours[1] == theirs[1]).mean() > 0.999
