@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 import geomark.synth as synth
+from geomark import ansur as ansur_module
 from geomark.errors import InputError
 from geomark.io import read_landmarks, read_scan
 from geomark.markers import MARKER_NAMES, MarkerSet
-from geomark.synth import ansur as ansur_module
 from geomark.synth import population
 from geomark.truth import truth_markers
 
@@ -182,6 +182,141 @@ def test_pose_is_the_caesar_standing_pose(subjects):
             e = j[f"{side}_elbow"] - j[f"{side}_shoulder"]
             assert np.linalg.norm(e - (e @ u) * u) < 25
         assert 15 <= pose.arm_abduction[0] <= 35
+
+
+# --- perturbed poses and heavy bodies (issue 7) ------------------------------
+
+
+@pytest.fixture(scope="module")
+def posed(subjects):
+    """The man of ``subjects`` in one pose per perturbation, and in the reference pose."""
+    from geomark.synth.body import Pose
+
+    man = subjects[0]
+    poses = {
+        "reference": Pose(),
+        "raised_arms": Pose(arm_abduction=(55.0, 40.0)),
+        "bent_elbows": Pose(elbow_flexion=(50.0, 20.0)),
+        "legs_together": Pose(feet_apart=110.0),
+        "shrug": Pose(shoulder_elevation=(10.0, 0.0)),
+        "head_tilt": Pose(head_tilt=20.0),
+        "head_turn": Pose(head_turn=30.0),
+        "lean": Pose(lean=4.0),
+    }
+    return {
+        name: synth.make_body(man.phenotype, man.local_changes, pose)
+        for name, pose in poses.items()
+    }
+
+
+def _angle(u, v):
+    return np.degrees(np.arccos(u @ v / np.linalg.norm(u) / np.linalg.norm(v)))
+
+
+def test_raised_arms_and_bent_elbows_measured_from_the_joints(posed):
+    for name, expected in (("raised_arms", (55.0, 40.0)), ("reference", (25.0, 25.0))):
+        j = posed[name].joints
+        for k, (side, sign) in enumerate((("left", 1.0), ("right", -1.0))):
+            arm = j[f"{side}_wrist"] - j[f"{side}_shoulder"]
+            angle = np.degrees(np.arctan2(sign * arm[0], -arm[2]))
+            assert abs(angle - expected[k]) < 2.0, (name, side, angle)
+    j = posed["bent_elbows"].joints
+    for side, expected in (("left", 50.0), ("right", 20.0)):
+        upper = j[f"{side}_elbow"] - j[f"{side}_shoulder"]
+        fore = j[f"{side}_wrist"] - j[f"{side}_elbow"]
+        assert abs(_angle(upper, fore) - expected) < 1.0, side
+        # the forearm bends forwards (towards -y), the upper arm stays put
+        assert fore[1] < -0.25 * np.linalg.norm(fore)
+        np.testing.assert_allclose(j[f"{side}_elbow"], posed["reference"].joints[f"{side}_elbow"])
+
+
+def test_legs_together_put_the_thighs_in_contact(posed):
+    import types
+
+    body = posed["legs_together"]
+    j = body.joints
+    assert abs(np.linalg.norm(j["left_ankle"][:2] - j["right_ankle"][:2]) - 110.0) < 3.0
+    # at mid-thigh both thighs reach within 20 mm of the midline (their inner
+    # surfaces meet), not so with the feet 300 mm apart
+    mid_thigh = (j["left_hip"] + j["left_knee"]) / 2 * np.array([0.0, 1.0, 1.0])
+    near_midline = mid_thigh + np.array([[-20.0, 0.0, 0.0], [20.0, 0.0, 0.0]])
+    for name, together in (("legs_together", True), ("reference", False)):
+        owner = types.SimpleNamespace(body=posed[name])
+        assert (_occupied(owner, near_midline) == together).all(), name
+
+
+def test_shrug_raises_one_shoulder_and_keeps_the_arm_direction(posed):
+    ref, shrug = posed["reference"].joints, posed["shrug"].joints
+    assert shrug["left_shoulder"][2] - ref["left_shoulder"][2] > 15.0
+    np.testing.assert_allclose(shrug["right_shoulder"], ref["right_shoulder"], atol=1e-6)
+    for joints in (ref, shrug):
+        joints["arm"] = joints["left_wrist"] - joints["left_shoulder"]
+    np.testing.assert_allclose(shrug["arm"], ref["arm"], atol=1e-6)
+
+
+def test_head_tilt_turn_and_lean(posed):
+    ref = posed["reference"].joints
+    tilt, turn, lean = (posed[name].joints for name in ("head_tilt", "head_turn", "lean"))
+    # tilt: the head moves to the subject's left, the neck's base stays
+    assert tilt["head"][0] - ref["head"][0] > 15.0
+    np.testing.assert_allclose(tilt["neck02"], ref["neck02"], atol=1e-6)
+    # turn: the line between the eyes turns 30 degrees about the vertical
+    for joints in (ref, turn):
+        joints["eyes"] = joints["eye.L"] - joints["eye.R"]
+    yaw = np.degrees(np.arctan2(turn["eyes"][1], turn["eyes"][0]))
+    yaw -= np.degrees(np.arctan2(ref["eyes"][1], ref["eyes"][0]))
+    assert abs(yaw - 30.0) < 1.0
+    # lean: everything above the pelvis leans left (the shoulders tilt), the legs stay
+    assert lean["neck01"][0] - ref["neck01"][0] > 20.0
+    assert lean["left_shoulder"][2] < lean["right_shoulder"][2] - 20.0
+    np.testing.assert_allclose(lean["left_knee"], ref["left_knee"], atol=1e-6)
+
+
+def test_sample_pose_ranges():
+    from geomark.synth.body import POSE_RANGES, Pose
+
+    # the CAESAR pose draws as before: no perturbation, none written to JSON
+    caesar = synth.sample_pose(5)
+    assert caesar == synth.sample_pose(5, "caesar")
+    assert set(caesar.to_dict()) == {"feet_apart", "arm_abduction", "elbow_flexion", "yaw"}
+    assert "head_tilt" in Pose(head_tilt=5.0).to_dict()
+    rng = np.random.default_rng(0)
+    poses = [synth.sample_pose(rng, "wider") for _ in range(200)]
+    spec = POSE_RANGES["wider"]
+    together = np.array([p.feet_apart < 200 for p in poses])
+    raised = np.array([np.mean(p.arm_abduction) > 36 for p in poses])
+    tilted = np.array([p.head_tilt != 0 for p in poses])
+    for share in (together, raised, tilted):
+        assert 0.35 < share.mean() < 0.65
+    assert min(p.feet_apart for p in poses) >= spec["feet_apart"][0]
+    assert max(max(p.elbow_flexion) for p in poses) <= spec["elbow_flexion"][1]
+    assert max(abs(p.head_turn) for p in poses) <= spec["head_turn"]
+    with pytest.raises(InputError, match="pose_range"):
+        synth.sample_pose(0, "yoga")
+
+
+def _volume(body):
+    tri = body.vertices[body.faces]
+    return abs(np.einsum("ij,ij->i", np.cross(tri[:, 0], tri[:, 1]), tri[:, 2]).sum()) / 6.0
+
+
+def test_heavy_subject_is_the_same_person_heavier(subjects, ansur):
+    man = subjects[0]
+    heavy = synth.make_subject(11, site="north_america", male=True, ansur=ansur, heavy=1.0)
+    assert heavy.ansur_subject_id == man.ansur_subject_id and heavy.pose == man.pose
+    assert _volume(heavy.body) > 1.1 * _volume(man.body)
+
+    # more belly: the waist's depth grows most, the stature hardly moves
+    def waist_depth(subject):
+        v = subject.body.vertices
+        z = subject.body.joints["spine03"][2]
+        band = v[(np.abs(v[:, 2] - z) < 15) & (np.abs(v[:, 0]) < 60)]
+        return np.ptp(band[:, 1])
+
+    assert waist_depth(heavy) > waist_depth(man) + 20.0
+    assert abs(heavy.body.stature - man.body.stature) < 25.0
+    with pytest.raises(InputError, match="heavy"):
+        synth.make_subject(11, heavy=2.0)
 
 
 # --- scanners ---------------------------------------------------------------

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._validation import check_rng
 from ..errors import InputError, require
 
 #: Phenotype parameters of anny, all in [0, 1]. ``gender`` 0 is male, 1 female;
@@ -63,8 +64,9 @@ DEFAULT_CACHE_DIR = Path.home() / ".cache" / "geomark" / "anny"
 
 @dataclasses.dataclass
 class Pose:
-    """The CAESAR standing pose of one subject: upright, feet apart, arms
-    straight and away from the body, palms facing the thighs.
+    """The standing pose of one subject: by default the CAESAR pose (upright,
+    feet apart, arms straight and away from the body, palms facing the
+    thighs); the other fields perturb it the way real scans do.
 
     Attributes
     ----------
@@ -74,51 +76,146 @@ class Pose:
         Angle between each arm (shoulder to wrist) and the vertical, degrees,
         (left, right).
     elbow_flexion : (2,) float
-        Residual elbow flexion, degrees, (left, right); 0 is a straight arm.
+        Elbow flexion, degrees, (left, right); 0 is a straight arm, the
+        forearm bends forwards.
     yaw : float
         Rotation of the whole body about the vertical, degrees (the subject
         stands on footprints, so only a few degrees).
+    shoulder_elevation : (2,) float
+        Shrug: each clavicle turned up about its medial end, degrees
+        (left, right); the arm keeps its direction.
+    head_tilt : float
+        Sideways bend of the neck, degrees, positive towards the subject's left.
+    head_turn : float
+        Rotation of the head and neck about the vertical, degrees, positive
+        towards the subject's left.
+    lean : float
+        Sideways lean of everything above the pelvis (trunk, arms, head),
+        degrees, positive towards the subject's left.
     """
 
     feet_apart: float = 300.0
     arm_abduction: tuple = (25.0, 25.0)
     elbow_flexion: tuple = (3.0, 3.0)
     yaw: float = 0.0
+    shoulder_elevation: tuple = (0.0, 0.0)
+    head_tilt: float = 0.0
+    head_turn: float = 0.0
+    lean: float = 0.0
 
     def to_dict(self):
-        """Plain JSON-able dict."""
-        return {
+        """Plain JSON-able dict.
+
+        The perturbations (shoulder elevation, head, lean) are written only
+        when set, so the CAESAR pose's record stays what it always was.
+        """
+        out = {
             "feet_apart": float(self.feet_apart),
             "arm_abduction": [float(v) for v in self.arm_abduction],
             "elbow_flexion": [float(v) for v in self.elbow_flexion],
             "yaw": float(self.yaw),
         }
+        for name in _PERTURBATIONS:
+            value = getattr(self, name)
+            if np.any(np.asarray(value) != 0.0):
+                out[name] = [float(v) for v in value] if isinstance(value, tuple) else float(value)
+        return out
 
 
-def sample_pose(rng):
-    """A natural CAESAR standing pose.
+#: Pose fields that only perturbed poses set (0 in the CAESAR pose).
+_PERTURBATIONS = ("shoulder_elevation", "head_tilt", "head_turn", "lean")
 
-    Feet 20–40 cm apart and arms 15–35° from the vertical, as in the CAESAR
-    scanning protocol (subjects clear their arms from the torso); the two arms
-    differ a little, as people's do.
+#: Ranges of the perturbed poses of :func:`sample_pose`: each perturbation is
+#: drawn with probability 1/2 (otherwise the CAESAR value is kept), uniformly
+#: in its range (degrees; mm for the feet). Raised arms: mean abduction; bent
+#: elbows: flexion of each elbow; legs together: ankle-centre distance (100 mm
+#: puts the thighs and knees in contact); shrug: each clavicle; head: tilt and
+#: turn within ± the value; lean: ± the value. "wide" is the tuning range,
+#: "wider" reaches what real scans of people not coached into the pose show.
+POSE_RANGES = {
+    "wide": {
+        "arm_abduction": (35.0, 50.0),
+        "elbow_flexion": (10.0, 40.0),
+        "feet_apart": (130.0, 200.0),
+        "shoulder_elevation": (2.0, 8.0),
+        "head_tilt": 15.0,
+        "head_turn": 20.0,
+        "lean": 3.0,
+    },
+    "wider": {
+        "arm_abduction": (35.0, 60.0),
+        "elbow_flexion": (10.0, 60.0),
+        "feet_apart": (100.0, 200.0),
+        "shoulder_elevation": (2.0, 12.0),
+        "head_tilt": 25.0,
+        "head_turn": 30.0,
+        "lean": 5.0,
+    },
+}
+
+
+def sample_pose(rng, pose_range="caesar"):
+    """A natural standing pose.
+
+    ``"caesar"``: feet 20–40 cm apart and arms 15–35° from the vertical, as in
+    the CAESAR scanning protocol (subjects clear their arms from the torso);
+    the two arms differ a little, as people's do. ``"wide"`` and ``"wider"``
+    add, each with probability 1/2, the perturbations of
+    :data:`POSE_RANGES`: raised arms, bent elbows, legs together, shrugged
+    shoulders, a tilted and turned head, a sideways lean.
 
     Parameters
     ----------
     rng : int or numpy.random.Generator
+    pose_range : {"caesar", "wide", "wider"}
+        The same rng gives the same CAESAR pose as before the perturbations
+        existed.
 
     Returns
     -------
     Pose
+
+    Examples
+    --------
+    >>> sample_pose(0).head_tilt, sample_pose(0, "wider").feet_apart < 400
+    (0.0, True)
     """
-    rng = np.random.default_rng(rng)
-    mean_abduction = rng.uniform(18.0, 32.0)
+    rng = check_rng(rng)
+    if pose_range == "caesar":
+        mean_abduction = rng.uniform(18.0, 32.0)
+        return Pose(
+            feet_apart=float(rng.uniform(200.0, 400.0)),
+            arm_abduction=tuple(
+                float(np.clip(mean_abduction + rng.normal(0, 2.0), 15.0, 35.0)) for _ in range(2)
+            ),
+            elbow_flexion=tuple(float(v) for v in rng.uniform(0.0, 8.0, 2)),
+            yaw=float(rng.normal(0.0, 1.5)),
+        )
+    if pose_range not in POSE_RANGES:
+        raise InputError(f"expected pose_range from {['caesar', *POSE_RANGES]}, got {pose_range!r}")
+    spec = POSE_RANGES[pose_range]
+    # one coin per perturbation, all drawn first, so the ranges do not shift
+    # the draws of the others
+    on = rng.random(6) < 0.5
+    lo, hi = spec["arm_abduction"] if on[0] else (18.0, 32.0)
+    mean_abduction = rng.uniform(lo, hi)
+    abduction = tuple(
+        float(np.clip(mean_abduction + rng.normal(0, 3.0), 10.0, hi + 5.0)) for _ in range(2)
+    )
+    flexion = rng.uniform(*(spec["elbow_flexion"] if on[1] else (0.0, 8.0)), 2)
+    feet = rng.uniform(*(spec["feet_apart"] if on[2] else (200.0, 400.0)))
+    shrug = rng.uniform(*spec["shoulder_elevation"], 2) * on[3]
+    head = rng.uniform(-1.0, 1.0, 2) * on[4] * [spec["head_tilt"], spec["head_turn"]]
+    lean = rng.uniform(-1.0, 1.0) * on[5] * spec["lean"]
     return Pose(
-        feet_apart=float(rng.uniform(200.0, 400.0)),
-        arm_abduction=tuple(
-            float(np.clip(mean_abduction + rng.normal(0, 2.0), 15.0, 35.0)) for _ in range(2)
-        ),
-        elbow_flexion=tuple(float(v) for v in rng.uniform(0.0, 8.0, 2)),
+        feet_apart=float(feet),
+        arm_abduction=abduction,
+        elbow_flexion=tuple(float(v) for v in flexion),
         yaw=float(rng.normal(0.0, 1.5)),
+        shoulder_elevation=tuple(float(v) for v in shrug),
+        head_tilt=float(head[0]),
+        head_turn=float(head[1]),
+        lean=float(lean),
     )
 
 
@@ -471,6 +568,26 @@ def _world_rotations(model, rest_heads, poses):
             world[:, index(bone)] = roma.rotvec_to_rotmat(half_pronate) @ fore_rot
         for bone in subtrees[f"lowerarm02.{side}"]:
             world[:, index(bone)] = pronate @ fore_rot
+        # Shrug: the clavicle turns up about its medial end; the arm bones keep
+        # their world orientation, so the arm moves up without turning.
+        elevation = torch.tensor([np.radians(p.shoulder_elevation[k]) for p in poses], dtype=dtype)
+        shrug = _axis_angle(torch, roma, [0.0, 1.0, 0.0], -sign * elevation)
+        for bone in (f"clavicle.{side}", f"shoulder01.{side}"):
+            world[:, index(bone)] = shrug
+
+    # Head: tilt (about the antero-posterior axis) then turn, rigidly about
+    # the neck's base; then the lean turns everything above the pelvis.
+    def angles(name):
+        return torch.tensor([np.radians(getattr(p, name)) for p in poses], dtype=dtype)
+
+    head_rot = _axis_angle(torch, roma, [0.0, 0.0, 1.0], angles("head_turn")) @ _axis_angle(
+        torch, roma, [0.0, 1.0, 0.0], angles("head_tilt")
+    )
+    for bone in subtrees["neck02"]:
+        world[:, index(bone)] = head_rot
+    lean_rot = _axis_angle(torch, roma, [0.0, 1.0, 0.0], angles("lean"))
+    for bone in subtrees["spine05"]:
+        world[:, index(bone)] = lean_rot @ world[:, index(bone)]
     yaw_rot = _axis_angle(torch, roma, [0.0, 0.0, 1.0], yaw)
     return yaw_rot[:, None] @ world
 

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..ansur import FIT_MEASURES
 from ..errors import InputError
-from .ansur import FIT_MEASURES
-from .body import RIG_JOINTS, Pose, make_body, one_torch_thread, sample_pose
+from .body import LOCAL_RANGE, RIG_JOINTS, Pose, make_body, one_torch_thread, sample_pose
 from .landmarks import landmark_names, landmark_vertices
 from .population import SITES, draw_person, fit_bodies
 from .scanner import scan_body
@@ -47,6 +47,10 @@ class Subject:
         CAESAR landmarks, mm.
     seed : dict
         ``entropy`` and ``spawn_key`` of the numpy SeedSequence that made it.
+    heavy : float
+        How much heavier than the fitted person the body was made (0 to 1,
+        see :func:`make_subject`); ``target`` and ``residuals`` are those of
+        the fit before it.
     """
 
     subject_id: str
@@ -61,6 +65,7 @@ class Subject:
     body: object
     landmarks: dict
     seed: dict
+    heavy: float = 0.0
 
     def truth(self, *, offset=0.0):
         """The 13 truth markers (geomark.truth, as for real CAESAR data)."""
@@ -72,7 +77,17 @@ class Subject:
         return ms
 
 
-def make_subject(rng, *, site=None, male=None, subject_id="", fit_steps=30, ansur=None):
+def make_subject(
+    rng,
+    *,
+    site=None,
+    male=None,
+    subject_id="",
+    fit_steps=30,
+    ansur=None,
+    pose_range="caesar",
+    heavy=0.0,
+):
     """Make one synthetic subject.
 
     Parameters
@@ -87,6 +102,16 @@ def make_subject(rng, *, site=None, male=None, subject_id="", fit_steps=30, ansu
     fit_steps : int
         Levenberg–Marquardt iterations of the body fit.
     ansur : Ansur, optional
+    pose_range : {"caesar", "wide", "wider"}
+        See :func:`geomark.synth.body.sample_pose`; the default is the CAESAR
+        pose, the others add raised arms, bent elbows, legs together, a
+        tilted head, ... (the same rng gives the same person either way).
+    heavy : float
+        0 (default) is the fitted person; up to 1 makes the same skeleton
+        heavier: anny's weight up by ``0.4 * heavy`` and a belly (waist, hip
+        and trunk depth blend shapes up by up to 1.0, 0.5 and 0.8), as in
+        the heavy subjects whose arms touch the torso. Landmarks, and so the
+        truth, follow the changed body.
 
     Returns
     -------
@@ -103,10 +128,13 @@ def make_subject(rng, *, site=None, male=None, subject_id="", fit_steps=30, ansu
         person_rng = pose_rng = rng
         seed = {"entropy": None, "spawn_key": []}
     person = draw_person(person_rng, site=site, male=male, ansur=ansur)
-    pose = sample_pose(pose_rng)
+    if not 0.0 <= heavy <= 1.0:
+        raise InputError(f"expected heavy in [0, 1], got {heavy!r}")
+    pose = sample_pose(pose_rng, pose_range)
     with one_torch_thread():
         fit = fit_bodies([person], steps=fit_steps)
-        body = make_body(fit.phenotype[0], fit.local_changes[0], pose)
+        phenotype, local_changes = _heavier(fit.phenotype[0], fit.local_changes[0], heavy)
+        body = make_body(phenotype, local_changes, pose)
     landmarks = {name: body.vertices[i].copy() for name, i in landmark_vertices().items()}
     return Subject(
         subject_id=subject_id or f"synth_{person.site}_{person.subject_id}",
@@ -115,12 +143,13 @@ def make_subject(rng, *, site=None, male=None, subject_id="", fit_steps=30, ansu
         ansur_subject_id=person.subject_id,
         target=dict(zip(FIT_MEASURES, map(float, fit.target[0]))),
         residuals=dict(zip(FIT_MEASURES, map(float, fit.residuals[0]))),
-        phenotype=fit.phenotype[0],
-        local_changes=fit.local_changes[0],
+        phenotype=phenotype,
+        local_changes=local_changes,
         pose=pose,
         body=body,
         landmarks=landmarks,
         seed=seed,
+        heavy=float(heavy),
     )
 
 
@@ -210,6 +239,9 @@ def write_subject(subject, scan, out_dir, *, stem=None):
         "rig_joints": {k: (subject.body.joints[k] - shift).tolist() for k in RIG_JOINTS},
         "landmarks": {k: v.tolist() for k, v in landmarks.items()},
     }
+    if subject.heavy:
+        # only when set, so default subjects' records stay as they were
+        record["heavy"] = subject.heavy
     paths["json"].write_text(json.dumps(record, indent=1))
     return paths
 
@@ -300,6 +332,29 @@ def make_samples(out_dir, *, seed=0):
         scan = make_scan(subject, rng=np.random.default_rng(scan_seq), **options)
         out.append(write_subject(subject, scan, out_dir, stem=f"subject_{i:03d}"))
     return out
+
+
+#: What ``heavy=1`` adds to a fitted body (:func:`make_subject`): anny's
+#: weight phenotype, and local changes that put the extra mass on the belly,
+#: hips and trunk depth, where it comes with age and weight.
+HEAVY_CHANGES = {
+    "weight": 0.4,
+    "measure-waist-circ-incr": 1.0,
+    "measure-hips-circ-incr": 0.5,
+    "torso-scale-depth-incr": 0.8,
+}
+
+
+def _heavier(phenotype, local_changes, heavy):
+    """Phenotype and local changes with ``heavy`` times :data:`HEAVY_CHANGES` added."""
+    phenotype, local_changes = dict(phenotype), dict(local_changes)
+    if heavy:
+        for name, step in HEAVY_CHANGES.items():
+            if name in phenotype:
+                phenotype[name] = min(1.0, phenotype[name] + heavy * step)
+            else:
+                local_changes[name] = min(LOCAL_RANGE, local_changes[name] + heavy * step)
+    return phenotype, local_changes
 
 
 def _one(job):

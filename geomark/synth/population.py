@@ -18,9 +18,10 @@ import dataclasses
 
 import numpy as np
 
+from .._validation import check_rng
+from ..ansur import FIT_MEASURES, load_ansur
 from ..errors import InputError, require
-from ..preprocess import SITE_PLATFORM_OFFSETS
-from .ansur import FIT_MEASURES, load_ansur
+from ..units import SITE_PLATFORM_OFFSETS
 from .body import LOCAL_CHANGES, LOCAL_RANGE, PHENOTYPE_NAMES, Pose
 
 #: The three CAESAR sites. ``male_fraction``: share of men (after thesis
@@ -31,7 +32,7 @@ from .body import LOCAL_CHANGES, LOCAL_RANGE, PHENOTYPE_NAMES, Pose
 #: sizes are ASSUMED from national means (Dutch ~ +50 mm, Italians ~ −30 mm
 #: relative to US adults). ``scanner``: the site's whole-body scanner settings
 #: (:mod:`geomark.synth.scanner`); platform offsets come from
-#: :data:`geomark.preprocess.SITE_PLATFORM_OFFSETS` (992–1000 mm, thesis Table 8,
+#: :data:`geomark.units.SITE_PLATFORM_OFFSETS` (992–1000 mm, thesis Table 8,
 #: the per-site split ASSUMED), resolution and noise are ASSUMED too.
 SITES = {
     "north_america": {
@@ -145,7 +146,7 @@ def draw_person(rng, *, site=None, male=None, ansur=None):
     stature distribution), so every subject stays a real, internally
     consistent person while the site's mean stature moves by its shift.
     """
-    rng = np.random.default_rng(rng)
+    rng = check_rng(rng)
     ansur = load_ansur() if ansur is None else ansur
     if site is None:
         sizes = np.array([2400.0, 800.0, 1250.0])
@@ -425,7 +426,7 @@ def population_features(n, rng, *, site=None, steps=30, ansur=None):
     from .body import body_model, posed_model, sample_pose, shape_tensors
     from .landmarks import landmark_vertices, reference_regions
 
-    rng = np.random.default_rng(rng)
+    rng = check_rng(rng)
     ansur = load_ansur() if ansur is None else ansur
     people = [draw_person(rng, site=site, ansur=ansur) for _ in range(n)]
     poses = [sample_pose(rng) for _ in range(n)]

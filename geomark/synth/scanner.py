@@ -24,6 +24,7 @@ import dataclasses
 
 import numpy as np
 
+from .._validation import check_rng
 from ..errors import InputError
 
 #: Whole-body scanner defaults. ``step``: vertical spacing of the laser stripes
@@ -112,7 +113,7 @@ def scan_body(vertices, faces, *, scanner="wb4", rng=None, drop_regions=(), **se
             f"expected {scanner} settings from {sorted(defaults)}, got {sorted(unknown)}"
         )
     config = {**defaults, **settings}
-    rng = np.random.default_rng(rng)
+    rng = check_rng(rng)
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
