@@ -1,45 +1,82 @@
 """The ``geomark`` command.
 
 Every subcommand prints its result to stdout (marker JSON where it produces
-markers) and reports bad input as one line on stderr with a non-zero exit:
-2 for bad input, 3 for an internal error (set ``GEOMARK_DEBUG=1`` to see its
-traceback), 130 when interrupted.
+markers). Exit codes:
+
+- 0: done; stderr stays empty but for notes on what geomark did to read an
+  input (``geomark: note: ...``, e.g. a landmark file in metres converted to
+  mm) and ``synth``'s progress bar on a terminal;
+- 2: bad input, reported as one line ``geomark: error: <what was expected,
+  what was found>`` on stderr; argparse's own usage errors (an unknown
+  option, ``--rng -1``) also exit 2, after the usage line;
+- 3: an internal error, one line (set ``GEOMARK_DEBUG=1`` to see its
+  traceback and the warnings of the libraries geomark uses);
+- 130: interrupted (Ctrl-C);
+- 141: stdout was closed early (``geomark truth s.lnd | head -1``), silently.
+
+Output files are checked before any work starts and written only once
+everything they hold has been computed, so a failed run leaves nothing
+behind.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
 import os
 import sys
-import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from . import __version__
 from .errors import GeomarkError, InputError
+from .estimate import METHODS
 from .markers import MARKER_NAMES, MarkerSet
+
+#: Suffixes ``--out`` accepts for marker files (what :func:`geomark.io.write_markers` writes).
+MARKER_SUFFIXES = (".json", ".csv")
+#: Suffixes ``estimate --plot`` accepts: the formats matplotlib's Agg canvas writes
+#: with matplotlib's own dependencies (not PGF, which needs LaTeX, nor the
+#: headerless raw/rgba buffers, nor GIF/AVIF, which depend on how Pillow was built).
+PLOT_SUFFIXES = (
+    ".png", ".pdf", ".svg", ".svgz", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp",
+)  # fmt: skip
 
 
 def main(argv=None):
     """Entry point of the ``geomark`` console script; returns the exit code."""
-    parser = _parser()
-    args = parser.parse_args(argv)
+    args = _parser().parse_args(argv)
+    debug = bool(os.environ.get("GEOMARK_DEBUG"))
     try:
-        return args.run(args) or 0
+        with contextlib.nullcontext() if debug else _libraries_quiet():
+            code = args.run(args) or 0
+            # flush here, so a reader that went away is noticed inside this try
+            if sys.stdout is not None:  # None when started with stdout closed (>&-)
+                sys.stdout.flush()
+        return code
     except GeomarkError as exc:
-        print(f"geomark: error: {exc}", file=sys.stderr)
+        _say(f"error: {exc}")
         return 2
     except KeyboardInterrupt:
-        print("geomark: interrupted", file=sys.stderr)
+        _say("interrupted")
         return 130
+    except BrokenPipeError:
+        # The reader (head, less) has what it wanted; stop quietly and keep
+        # the interpreter's final flush from failing again on the closed pipe.
+        fd = _fileno(sys.stdout)
+        if fd is not None:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), fd)
+        return 141
     except Exception as exc:
-        if os.environ.get("GEOMARK_DEBUG"):
+        if debug:
             raise
-        print(
-            f"geomark: internal error: {type(exc).__name__}: {exc} "
-            "(set GEOMARK_DEBUG=1 for the traceback and please report it)",
-            file=sys.stderr,
+        _say(
+            f"internal error: {type(exc).__name__}: {exc} "
+            "(set GEOMARK_DEBUG=1 for the traceback and please report it)"
         )
         return 3
 
@@ -48,7 +85,10 @@ def _parser():
     parser = argparse.ArgumentParser(
         prog="geomark",
         description="Anthropometric joint-centre markers from 3-D body-scan point clouds.",
+        epilog="Exit status: 0 done, 2 bad input (one line on stderr), 3 internal error, "
+        "130 interrupted, 141 stdout closed early.",
     )
+    parser.add_argument("--version", action="version", version=f"geomark {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     info = sub.add_parser("info", help="summarise a scan: points, extent, units, orientation")
@@ -64,26 +104,39 @@ def _parser():
 
     est = sub.add_parser("estimate", help="estimate the 13 markers of a scan")
     est.add_argument("scan", help="point cloud or mesh file")
-    est.add_argument("--method", default="maier2011", help="estimation method (maier2011)")
-    est.add_argument("--rng", type=int, default=0, help="random seed (default 0)")
+    est.add_argument(
+        "--method",
+        default="maier2011",
+        help=f"estimation method: {', '.join(METHODS)} (default maier2011; see 'geomark methods')",
+    )
+    est.add_argument("--rng", type=_seed, default=0, help="random seed (default 0)")
     est.add_argument("--units", choices=["mm", "cm", "m"], help="declare the scan's units")
     est.add_argument("--out", help="write the marker JSON (or .csv) here")
-    est.add_argument("--plot", help="write a figure of the method's stages (PNG)")
     est.add_argument(
-        "--truth", help="truth to compare with: a .lnd file, marker JSON or a synth subject JSON"
+        "--plot",
+        help="write a figure of the method's stages ("
+        + ", ".join(s.lstrip(".") for s in PLOT_SUFFIXES)
+        + " by suffix)",
+    )
+    est.add_argument(
+        "--truth",
+        help="truth to compare with: a .lnd file, marker JSON or CSV, or a synth subject JSON",
     )
     est.add_argument(
         "--table", action="store_true", help="print a table (with errors if --truth) not JSON"
     )
     est.set_defaults(run=_estimate)
 
+    methods = sub.add_parser("methods", help="list the estimation methods")
+    methods.set_defaults(run=_methods)
+
     synth = sub.add_parser("synth", help="generate synthetic subjects and scans (needs [synth])")
-    synth.add_argument("--n", type=int, default=10, help="number of subjects")
+    synth.add_argument("--n", type=_positive, default=10, help="number of subjects")
     synth.add_argument("--out", required=True, help="output directory")
-    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--seed", type=_seed, default=0)
     synth.add_argument("--site", choices=["north_america", "italy", "netherlands"])
     synth.add_argument("--scanner", choices=["wb4", "flash"], default="wb4")
-    synth.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+    synth.add_argument("--jobs", type=_positive, default=1, help="parallel worker processes")
     synth.set_defaults(run=_synth)
     return parser
 
@@ -96,6 +149,7 @@ def _info(args):
     prepared = prepare_scan(scan, rng=0)
     lo, hi = scan.points.min(axis=0), scan.points.max(axis=0)
     frame = prepared.frame
+    dropped = scan.metadata.get("dropped_nan_rows")
     summary = {
         "scan": scan.name,
         "points": len(scan),
@@ -108,12 +162,16 @@ def _info(args):
         "stature_mm": round(prepared.stature, 1),
         "removed": prepared.removed,
     }
+    if dropped is not None:
+        summary["dropped_nan_rows"] = int(dropped)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json.dumps(summary, indent=2, allow_nan=False))
         return
     vec = lambda v: "(" + ", ".join(f"{x:+.3f}" for x in v) + ")"  # noqa: E731
     print(f"scan           {scan.name}")
     print(f"points         {len(scan):,}")
+    if dropped:
+        print(f"dropped NaN    {int(dropped):,} rows")
     print(f"bounding box   {vec(lo)} .. {vec(hi)} {prepared.units}")
     print(f"units          {prepared.units}" + ("" if args.units else " (detected)"))
     print(f"up / left      {vec(frame.up)} / {vec(frame.rotation[0])}")
@@ -123,56 +181,273 @@ def _info(args):
 
 
 def _truth(args):
-    from .io import read_landmarks, write_markers
+    from .io import write_markers
     from .truth import truth_markers
 
-    markers = truth_markers(read_landmarks(args.landmarks), scan=Path(args.landmarks).name)
-    if args.out:
-        write_markers(args.out, markers)
-    print(markers.to_json(indent=2))
+    out = _output_path("--out", args.out, MARKER_SUFFIXES, args.landmarks)
+    markers = truth_markers(_read_landmarks(args.landmarks), scan=Path(args.landmarks).name)
+    if out is not None:
+        with _writing("--out", out):
+            write_markers(out, markers)
+    print(json.dumps(markers.to_dict(), indent=2, allow_nan=False))
 
 
 def _estimate(args):
     from .estimate import estimate_markers
-    from .io import read_scan, write_markers
+    from .io import read_scan
 
+    if args.method not in METHODS:
+        raise InputError(f"expected --method one of {', '.join(METHODS)}, got {args.method!r}")
+    out = _output_path("--out", args.out, MARKER_SUFFIXES, args.scan, args.truth)
+    plot = _output_path("--plot", args.plot, PLOT_SUFFIXES, args.scan, args.truth)
     scan = read_scan(args.scan, units=args.units)
-    truth = _read_truth(args.truth) if args.truth else None
-    started = time.perf_counter()
+    _note_dropped_rows(scan)
+    truth = _read_truth(args.truth) if args.truth is not None else None
     markers, stages = estimate_markers(scan, method=args.method, rng=args.rng, return_stages=True)
-    markers.seconds = time.perf_counter() - started
-    if args.out:
-        write_markers(args.out, markers)
-    if args.plot:
-        from .viz import plot_stages
-
-        plot_stages(stages, truth=truth, path=args.plot)
     errors = None
     if truth is not None:
         from .evaluate import marker_errors
 
         errors = marker_errors(markers, truth)
+    _write_results(markers, out, stages, truth, plot)
     if args.table:
         _print_table(markers, errors)
-        if args.plot:
-            print(f"figure: {args.plot}")
+        if plot is not None:
+            print(f"figure: {plot}")
         return
     data = markers.to_dict()
     if errors is not None:
-        data["errors_mm"] = {name: round(float(e), 1) for name, e in zip(MARKER_NAMES, errors)}
-    print(json.dumps(data, indent=2))
+        data["errors_mm"] = {
+            name: round(float(e), 1) if np.isfinite(e) else None
+            for name, e in zip(MARKER_NAMES, errors)
+        }
+    print(json.dumps(data, indent=2, allow_nan=False))
+
+
+def _methods(args):
+    width = max(map(len, METHODS))
+    for name, entry in METHODS.items():
+        print(f"{name:<{width}}  {entry.description}")
+
+
+def _synth(args):
+    from .errors import require
+
+    out = _check_output_dir(args.out)
+    require("anny", "synth")
+    from .synth import generate_population
+
+    outputs = generate_population(
+        args.n,
+        out,
+        seed=args.seed,
+        site=args.site,
+        scanner=args.scanner,
+        n_jobs=args.jobs,
+        progress=sys.stderr is not None and sys.stderr.isatty(),
+    )
+    print(f"wrote {len(outputs)} subjects to {out}")
+
+
+# --- helpers -----------------------------------------------------------------
+
+
+def _say(message):
+    # one line, whatever a library put in the message; print(file=None) would
+    # write to stdout, so nothing is said when stderr was closed at start
+    if sys.stderr is not None:
+        print("geomark: " + " ".join(str(message).split()), file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _libraries_quiet():
+    """Keep what the libraries geomark uses print off the terminal while a command runs.
+
+    Their warnings (NumPy on degenerate clouds, matplotlib), log records
+    (matplotlib, trimesh) and what their C code writes straight to file
+    descriptors 1 and 2 (Open3D, RPly) are not the user's to act on: bad
+    input gets its own one-line error. The descriptors go to /dev/null;
+    ``sys.stdout`` and ``sys.stderr``, where geomark writes results, errors
+    and progress bars, are moved to copies of them.
+    """
+    quiet = logging.NullHandler()
+    logging.getLogger().addHandler(quiet)  # no "last resort" printing of log records
+    moved = []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for fd, name in ((1, "stdout"), (2, "stderr")):
+                try:
+                    kept = os.dup(fd)
+                except OSError:
+                    continue  # closed when geomark started (>&-)
+                stream = getattr(sys, name)
+                on_fd = _fileno(stream) == fd
+                if on_fd:
+                    stream.flush()
+                    sys_stream = os.fdopen(
+                        kept, "w", encoding=stream.encoding, errors=stream.errors
+                    )
+                    setattr(sys, name, sys_stream)
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, fd)
+                os.close(devnull)
+                moved.append((fd, name, stream if on_fd else None, kept))
+            yield
+    finally:
+        logging.getLogger().removeHandler(quiet)
+        for fd, name, stream, kept in reversed(moved):
+            if stream is not None:
+                # a closed pipe was already reported by the flush in main()
+                with contextlib.suppress(BrokenPipeError):
+                    getattr(sys, name).flush()
+            os.dup2(kept, fd)
+            if stream is not None:
+                with contextlib.suppress(BrokenPipeError):
+                    getattr(sys, name).close()  # closes ``kept``
+                setattr(sys, name, stream)
+            else:
+                os.close(kept)
+
+
+def _fileno(stream):
+    try:
+        return stream.fileno()
+    except (AttributeError, OSError, ValueError):
+        return None  # None (closed at start), or no descriptor (StringIO, pytest's capture)
+
+
+def _seed(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer seed, got {value}")
+    return value
+
+
+def _positive(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _output_path(option, value, suffixes, *inputs):
+    """The checked path given to an output option, or None when it was not given.
+
+    Checked before any work is done: a writable place, an allowed suffix, and
+    not one of the command's own input files (``scan.csv --out scan.csv``).
+    """
+    from .io import check_output_path
+
+    if value is None:
+        return None
+    path = check_output_path(value, what=f"{option} file", suffixes=suffixes)
+    for given in inputs:
+        if given is not None and path.exists() and Path(given).exists():
+            if path.samefile(given):
+                raise InputError(f"expected {option} to name a new file, got the input {given}")
+    return path
+
+
+def _check_output_dir(path):
+    """``path`` as a directory ``synth`` can create or write into, else InputError."""
+    if not path:
+        raise InputError("expected --out as a directory, got ''")
+    path = Path(path)
+    if (path.exists() or path.is_symlink()) and not path.is_dir():
+        raise InputError(f"expected --out as a directory, got an existing file: {path}")
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise InputError(f"expected --out inside a directory, got {existing} which is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise InputError(f"expected --out in a writable place, got a read-only {existing}")
+    return path
+
+
+def _note_dropped_rows(scan):
+    dropped = scan.metadata.get("dropped_nan_rows", 0)
+    if dropped:
+        _say(
+            f"note: dropped {dropped:,} rows with NaN coordinates (missing returns) of "
+            f"{dropped + len(scan):,} in {scan.name}"
+        )
+
+
+def _read_landmarks(path):
+    """Landmarks of a .lnd file; what the reader changed to read it is said as a note."""
+    from .io import read_landmarks
+
+    landmarks = read_landmarks(path)
+    for note in landmarks.notes:
+        _say(f"note: {note}")
+    return landmarks
 
 
 def _read_truth(path):
-    from .io import read_json, read_landmarks
+    from .io import read_json, read_markers
     from .truth import truth_markers
+    from .units import check_units
 
-    if Path(path).suffix.lower() == ".lnd":
-        return truth_markers(read_landmarks(path))
+    suffix = Path(path).suffix.lower()
+    if suffix == ".lnd":
+        return truth_markers(_read_landmarks(path))
+    if suffix == ".csv":
+        return read_markers(path)
     data = read_json(path)
     if isinstance(data, dict) and isinstance(data.get("truth"), dict):
         data = data["truth"]
-    return MarkerSet.from_dict(data)
+    truth = MarkerSet.from_dict(data)
+    check_units(truth.units)
+    return truth
+
+
+def _write_results(markers, out, stages, truth, plot):
+    """Write the figure and the marker file of an estimate: a failure leaves neither.
+
+    The figure, the likelier of the two to fail, is rendered to a temporary
+    file beside its target first; the marker file is then written (itself
+    through a temporary name) and the figure renamed into place, the only
+    step after the marker file and one that cannot run out of space.
+    """
+    from .io import write_markers
+
+    staged = None
+    try:
+        if plot is not None:
+            from .viz import plot_stages
+
+            staged = plot.with_name(f".{plot.stem}.{os.getpid()}.tmp{plot.suffix}")
+            with _writing("--plot", plot):
+                plot_stages(stages, truth=truth, path=staged)
+        if out is not None:
+            with _writing("--out", out):
+                write_markers(out, markers)
+        if staged is not None:
+            with _writing("--plot", plot):
+                staged.replace(plot)
+    finally:
+        if staged is not None:
+            staged.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def _writing(option, path):
+    """Turn an OSError while writing an output (disk full...) into a one-line InputError."""
+    try:
+        yield
+    except OSError as exc:
+        if isinstance(exc, GeomarkError):
+            raise
+        reason = exc.strerror or type(exc).__name__
+        raise InputError(f"expected to write {option} {path}, got: {reason}") from None
 
 
 def _print_table(markers, errors):
@@ -188,20 +463,6 @@ def _print_table(markers, errors):
         print(row + "  " + ",".join(markers.flags[name]))
     if errors is not None:
         print(f"{'mean':<45}{np.nanmean(errors):10.1f}")
-
-
-def _synth(args):
-    from .errors import require
-
-    if args.n < 1:
-        raise InputError(f"expected --n of at least 1, got {args.n}")
-    require("anny", "synth")
-    from .synth import generate_population
-
-    outputs = generate_population(
-        args.n, args.out, seed=args.seed, site=args.site, scanner=args.scanner, n_jobs=args.jobs
-    )
-    print(f"wrote {len(outputs)} subjects to {args.out}")
 
 
 if __name__ == "__main__":  # pragma: no cover

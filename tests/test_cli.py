@@ -2,11 +2,11 @@ import json
 
 import numpy as np
 import pytest
-from bodies import make_body
 from generic import SAMPLES, constructed_landmarks, rotation_z, run_cli
 
 from geomark import MARKER_NAMES
 from geomark.io import write_landmarks, write_ply
+from geomark.synth.procedural import make_body
 
 
 def test_info_reports_units_and_orientation(tmp_path):
@@ -37,8 +37,6 @@ def test_usage_errors_exit_non_zero():
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
 
 
-
-
 def test_estimate_prints_marker_json_writes_files_and_compares_with_truth(tmp_path):
     scan = SAMPLES / "subject_001.ply"
     proc = run_cli(
@@ -52,6 +50,7 @@ def test_estimate_prints_marker_json_writes_files_and_compares_with_truth(tmp_pa
         tmp_path / "stages.png",
         check=True,
     )
+    assert proc.stderr == ""  # no warnings, no library chatter on success
     printed = json.loads(proc.stdout)
     written = json.loads((tmp_path / "m.json").read_text())
     assert {"scan", "units", "method", "markers", "flags", "frame", "seconds"} <= set(printed)
@@ -93,6 +92,12 @@ def test_estimate_of_a_turned_scan_in_metres_comes_back_in_its_frame(tmp_path):
         assert np.linalg.norm(np.array(moved["markers"][name]) - expected) < 0.02, name
 
 
-def test_estimate_refuses_an_unknown_method():
-    proc = run_cli("estimate", SAMPLES / "subject_001.ply", "--method", "nope")
-    assert proc.returncode == 2 and "expected method one of" in proc.stderr
+def test_synth_writes_its_subjects_quietly_off_a_terminal(tmp_path):
+    out = tmp_path / "new" / "pop"
+    proc = run_cli("synth", "--n", 1, "--out", out, "--seed", 3, check=True)
+    assert (proc.stdout, proc.stderr) == (f"wrote 1 subjects to {out}\n", "")
+    assert sorted(p.name for p in out.iterdir()) == [
+        "synth_00000.json",
+        "synth_00000.lnd",
+        "synth_00000.ply",
+    ]

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from bodies import make_body
 from generic import constructed_landmarks, run_cli
 
 from geomark import (
@@ -16,6 +15,7 @@ from geomark import (
     truth_markers,
 )
 from geomark.io import write_landmarks, write_ply
+from geomark.synth.procedural import make_body
 
 
 def _truncated_ply(path):
