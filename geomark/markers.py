@@ -166,7 +166,7 @@ class MarkerSet:
                 name: [_json_float(v) for v in self.markers[name]] for name in MARKER_NAMES
             },
             "flags": {name: list(self.flags[name]) for name in MARKER_NAMES},
-            "frame": _jsonable(self.frame),
+            "frame": to_jsonable(self.frame),
             "seconds": float(self.seconds),
         }
 
@@ -226,13 +226,14 @@ def _json_float(value):
     return value if np.isfinite(value) else None
 
 
-def _jsonable(value):
+def to_jsonable(value):
+    """Plain JSON-ready Python objects from numpy values, arrays and containers; NaN → None."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): to_jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [to_jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return to_jsonable(value.tolist())
     if isinstance(value, (np.floating, float)):
         return _json_float(value)
     if isinstance(value, np.integer):

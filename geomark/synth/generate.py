@@ -19,6 +19,7 @@ import numpy as np
 
 from ..ansur import FIT_MEASURES
 from ..errors import InputError
+from ..markers import to_jsonable
 from .body import LOCAL_RANGE, RIG_JOINTS, Pose, make_body, one_torch_thread, sample_pose
 from .landmarks import landmark_names, landmark_vertices
 from .population import SITES, draw_person, fit_bodies
@@ -232,7 +233,7 @@ def write_subject(subject, scan, out_dir, *, stem=None):
         "phenotype": subject.phenotype,
         "local_changes": subject.local_changes,
         "pose": subject.pose.to_dict(),
-        "scanner": _jsonable(scan.settings),
+        "scanner": to_jsonable(scan.settings),
         "n_points": int(len(scan.points)),
         "seed": subject.seed,
         "truth": truth.to_dict(),
@@ -371,13 +372,3 @@ def _worker_init():
     import torch
 
     torch.set_num_threads(1)
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
