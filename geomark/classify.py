@@ -157,8 +157,10 @@ def thesis_cases(truth, estimates, male, *, means=None, sites=None, classifier="
     -------
     list of dict
         One row per (case, site): ``case`` ("I", "II", "III", "IV" or
-        "estimates"), ``site`` ("all" or a site name), ``n`` and the
-        accuracies of :func:`cross_validated` (``test`` for II and IV).
+        "estimates"), ``site`` ("all" or a site name; a site too small for
+        ``cv`` folds that each train on more subjects than features is left
+        out), ``n`` and the accuracies of :func:`cross_validated` (``test``
+        for II and IV).
         The "estimates" case is trained and tested on the estimates alone:
         it measures how separable biased estimates are, not how good they
         are, and can exceed case I.
@@ -170,7 +172,18 @@ def thesis_cases(truth, estimates, male, *, means=None, sites=None, classifier="
         sites = np.asarray(sites)
         if sites.shape != male.shape:
             raise InputError(f"expected one site per subject ({len(male)}), got {sites.shape}")
-        groups += [(str(site), sites == site) for site in np.unique(sites)]
+        # a site is classified on its own only where every training fold
+        # still has more subjects than features (else LDA is undefined)
+        groups += [
+            (str(site), sites == site)
+            for site in np.unique(sites)
+            if _enough(male[sites == site], truth.shape[1], cv)
+        ]
+    if not _enough(male, truth.shape[1], cv):
+        raise InputError(
+            f"expected more subjects per training fold than the {truth.shape[1]} features, got "
+            f"{len(male)} subjects in {cv} folds"
+        )
     means = None if means is None else _check(means, male)[0]
     rows = []
     for site, keep in groups:
@@ -212,6 +225,11 @@ def _train_and_test(train, test, male, train_case, test_case, options):
     result = cross_validated(train, male, test_features=test, **options)
     tested = {key: result.pop(key) for key in ("test", "test_confusion")}
     return {train_case: result, test_case: tested}
+
+
+def _enough(male, n_features, cv):
+    smaller = int(min(male.sum(), (~male).sum()))
+    return smaller >= cv and len(male) - -(-len(male) // cv) > n_features
 
 
 def _check(features, male):

@@ -1,0 +1,340 @@
+"""The thesis' chapter 4 as one experiment over any set of scans with truth.
+
+For every subject (a scan with its truth: a :mod:`geomark.synth` subject's
+JSON, or CAESAR-style ``.lnd`` landmarks beside the scan) and every method:
+one estimate, seeded from the subject's name, and a Monte Carlo of ``runs``
+estimates (:mod:`geomark.montecarlo`). From those, the analogues of the
+thesis' tables: marker errors (Table 9, per site and gender, with bias and
+flags), gender classification in the four cases of Tables 10–13 with
+several classifiers and the ANSUR II ceiling, Monte-Carlo spread and the
+normality of the runs (§4.4).
+
+Every subject's result is written to ``OUT/runs/<method>/<stem>.json`` as
+soon as it is done, so a run that is stopped resumes where it was.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import dataclasses
+import hashlib
+import json
+import multiprocessing
+from pathlib import Path
+
+import numpy as np
+
+from .errors import GeomarkError, InputError
+from .markers import MARKER_NAMES, MarkerSet
+
+#: Scan suffixes looked for in a folder of subjects.
+SCAN_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
+
+
+@dataclasses.dataclass(frozen=True)
+class Subject:
+    """One scan with its truth.
+
+    Attributes
+    ----------
+    scan : Path
+    truth : MarkerSet
+    male : bool or None
+    site : str or None
+    stature : float or None
+        Truth stature in the truth's units (a synth subject's), else None:
+        the truth's height feature then takes the estimate's stature.
+    """
+
+    scan: Path
+    truth: MarkerSet
+    male: bool | None = None
+    site: str | None = None
+    stature: float | None = None
+
+    @property
+    def name(self):
+        """str : the scan's stem, which names its results."""
+        return self.scan.stem
+
+
+def find_subjects(folder, *, index=None):
+    """The subjects of a folder: each scan with its truth beside it.
+
+    Parameters
+    ----------
+    folder : str or Path
+        Scans (``.ply``, ``.pcd``, ``.xyz``, ``.npy``) each with a truth file
+        of the same stem: a geomark.synth subject JSON (truth, gender, site,
+        stature) or a CAESAR ``.lnd``.
+    index : str or Path, optional
+        A CSV with columns ``scan`` (stem or file name), ``gender``
+        (``male``/``female``, or ``m``/``f``) and optionally ``site``, for
+        subjects whose truth carries neither.
+
+    Returns
+    -------
+    list of Subject
+        Sorted by scan name. Scans without truth are left out.
+
+    Raises
+    ------
+    InputError
+        No folder, or no scan with truth in it.
+    """
+    from .io import read_json, read_landmarks
+    from .truth import truth_markers
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"expected a folder of scans with truth, got {folder}")
+    extra = _read_index(index) if index is not None else {}
+    subjects = []
+    for scan in sorted(p for p in folder.iterdir() if p.suffix.lower() in SCAN_SUFFIXES):
+        info = extra.get(scan.stem, {})
+        synth = scan.with_suffix(".json")
+        landmarks = scan.with_suffix(".lnd")
+        if synth.is_file() and isinstance(data := read_json(synth), dict) and "truth" in data:
+            truth = MarkerSet.from_dict(data["truth"])
+            male = info.get("male", _male(data.get("gender")))
+            site = info.get("site", data.get("site"))
+            stature = data.get("stature")
+        elif landmarks.is_file():
+            truth = truth_markers(read_landmarks(landmarks), scan=scan.name)
+            male, site, stature = info.get("male"), info.get("site"), None
+        else:
+            continue
+        subjects.append(Subject(scan, truth, male, site, stature))
+    if not subjects:
+        raise InputError(
+            f"expected scans with a truth file of the same stem (.json or .lnd) in {folder}, "
+            "got none"
+        )
+    return subjects
+
+
+def run_experiment(subjects, out_dir, *, methods=("maier2011",), runs=10, n_jobs=1, progress=None):
+    """Estimate every subject with every method, with a Monte Carlo of ``runs``.
+
+    Parameters
+    ----------
+    subjects : list of Subject
+    out_dir : str or Path
+        Results go to ``out_dir/runs/<method>/<stem>.json``; a subject whose
+        result is there already is not run again.
+    methods : sequence of str
+    runs : int
+        Monte-Carlo runs per subject (thesis: 10), at least 2.
+    n_jobs : int
+        Worker processes; subjects are spread over them.
+    progress : callable, optional
+        Called with (done, total) after every subject.
+
+    Returns
+    -------
+    dict of str to list of dict
+        Per method, one record per subject: ``name``, ``markers`` (13, 3),
+        ``flags``, ``frame``, ``units``, ``runs`` (r, 13, 3), ``source``, or
+        ``error`` (one line) when the scan was refused.
+    """
+    from .estimate import METHODS
+
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise InputError(f"expected methods from {sorted(METHODS)}, got {unknown}")
+    out_dir = Path(out_dir)
+    jobs = []
+    for method in methods:
+        (out_dir / "runs" / method).mkdir(parents=True, exist_ok=True)
+        for subject in subjects:
+            path = out_dir / "runs" / method / f"{subject.name}.json"
+            if not _valid_result(path, runs):
+                jobs.append((str(subject.scan), method, int(runs), str(path)))
+    total, done = len(jobs), 0
+    if n_jobs == 1 or len(jobs) < 2:
+        for job in jobs:
+            _one(job)
+            done += 1
+            if progress:
+                progress(done, total)
+    else:
+        context = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(int(n_jobs), mp_context=context) as pool:
+            for _ in concurrent.futures.as_completed([pool.submit(_one, job) for job in jobs]):
+                done += 1
+                if progress:
+                    progress(done, total)
+    return {
+        method: [_load(out_dir / "runs" / method / f"{subject.name}.json") for subject in subjects]
+        for method in methods
+    }
+
+
+def summarise(subjects, results, *, cv=10, classifiers=("lda",), rng=0):
+    """The experiment's tables from :func:`run_experiment`'s results.
+
+    Returns
+    -------
+    dict
+        Per method: ``errors`` (:func:`geomark.evaluate.error_table` rows
+        per site and gender), ``flags`` (:func:`geomark.evaluate.flag_summary`),
+        ``spread`` (per marker, mm: the median over subjects of the
+        Monte-Carlo RMS spread), ``source`` (how the Monte Carlo differed),
+        ``classification`` (per classifier, :func:`geomark.classify.thesis_cases`
+        rows) and ``failed`` (names and reasons); and ``ansur`` (the ANSUR II
+        ceiling of each classifier).
+    """
+    from .classify import ansur_ceiling, thesis_cases
+    from .evaluate import error_table, flag_summary
+    from .features import segment_features
+    from .units import mm_per_unit
+
+    summary = {"methods": {}, "ansur": {c: ansur_ceiling(classifier=c, cv=cv) for c in classifiers}}
+    for method, records in results.items():
+        ok = [(s, r) for s, r in zip(subjects, records) if "error" not in r]
+        failed = [(s.name, r["error"]) for s, r in zip(subjects, records) if "error" in r]
+        if not ok:
+            summary["methods"][method] = {"failed": failed}
+            continue
+        estimates = [_marker_set(r, r["markers"], method) for _, r in ok]
+        means = [_marker_set(r, np.mean(r["runs"], axis=0), method) for _, r in ok]
+        truths = [s.truth for s, _ in ok]
+        groups = [f"{s.site or 'unknown'}" for s, _ in ok]
+        genders = [
+            "male" if s.male else "female" if s.male is not None else "unknown" for s, _ in ok
+        ]
+        table = error_table(estimates, truths, groups=groups)
+        by_gender = error_table(estimates, truths, groups=genders)
+        spread = np.median(
+            [
+                np.sqrt(((r["runs"] - r["runs"].mean(axis=0)) ** 2).sum(axis=2).mean(axis=0))
+                * mm_per_unit(r["units"])
+                for _, r in ok
+            ],
+            axis=0,
+        )
+        entry = {
+            "errors": table["rows"] + [row for row in by_gender["rows"] if row["group"] != "all"],
+            "error_matrix": table["errors"],
+            "flags": flag_summary(estimates, table["errors"]),
+            "spread": dict(zip(MARKER_NAMES, spread.tolist())),
+            "source": sorted({r["source"] for _, r in ok}),
+            "failed": failed,
+        }
+        male = np.array([s.male for s, _ in ok])
+        if all(s.male is not None for s, _ in ok) and 0 < male.sum() < len(male):
+            truth_statures = [
+                s.stature if s.stature is not None else e.frame["stature"]
+                for (s, _), e in zip(ok, estimates)
+            ]
+            features = {
+                "truth": segment_features(truths, statures=truth_statures),
+                "estimates": segment_features(estimates),
+                "means": segment_features(means),
+            }
+            sites = np.array(groups) if len(set(groups)) > 1 else None
+            folds = int(min(cv, male.sum(), (~male).sum()))
+            entry["classification"] = {
+                c: thesis_cases(
+                    features["truth"],
+                    features["estimates"],
+                    male.astype(bool),
+                    means=features["means"],
+                    sites=sites,
+                    classifier=c,
+                    cv=folds,
+                    rng=rng,
+                )  # fmt: skip
+                for c in classifiers
+            }
+        summary["methods"][method] = entry
+    return summary
+
+
+def subject_seed(name):
+    """A seed from a subject's name: the same for every order, worker and run.
+
+    >>> subject_seed("subject_000") == subject_seed("subject_000")
+    True
+    """
+    return int.from_bytes(hashlib.sha256(name.encode("utf-8")).digest()[:4], "little")
+
+
+def _one(job):
+    """Estimate one subject with one method and its Monte Carlo; write the result."""
+    from .estimate import estimate_markers
+    from .io import _write_atomic, read_scan
+    from .montecarlo import monte_carlo
+
+    scan_path, method, runs, out = job
+    name = Path(scan_path).stem
+    try:
+        scan = read_scan(scan_path)
+        seed = subject_seed(name)
+        markers = estimate_markers(scan, method=method, rng=seed)
+        mc = monte_carlo(scan, runs=runs, rng=seed, method=method)
+        record = {
+            "name": name,
+            "markers": markers.to_array().tolist(),
+            "flags": markers.flags,
+            "frame": markers.to_dict()["frame"],
+            "units": markers.units,
+            "runs": mc.runs.tolist(),
+            "source": mc.source,
+        }
+    except GeomarkError as exc:
+        record = {"name": name, "error": " ".join(str(exc).split())}
+    _write_atomic(Path(out), lambda f: f.write(json.dumps(record).encode("utf-8")), what="result")
+
+
+def _valid_result(path, runs):
+    if not path.is_file():
+        return False
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return "error" in record or len(record.get("runs", ())) == runs
+
+
+def _load(path):
+    record = json.loads(path.read_text(encoding="utf-8"))
+    if "error" not in record:
+        record["markers"] = np.asarray(record["markers"], dtype=np.float64)
+        record["runs"] = np.asarray(record["runs"], dtype=np.float64)
+    return record
+
+
+def _marker_set(record, markers, method):
+    return MarkerSet.from_array(
+        markers, flags=record["flags"], units=record["units"], method=method,
+        scan=record["name"], frame=record["frame"],
+    )  # fmt: skip
+
+
+def _male(gender):
+    if gender is None:
+        return None
+    text = str(gender).strip().lower()
+    if text in ("male", "m", "man"):
+        return True
+    if text in ("female", "f", "woman"):
+        return False
+    raise InputError(f"expected gender male or female, got {gender!r}")
+
+
+def _read_index(path):
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8", newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"expected a readable index CSV, got {exc}: {path}") from None
+    if not rows or not {"scan", "gender"} <= set(rows[0]):
+        raise InputError(f"expected index columns scan, gender[, site] in {path}")
+    return {
+        Path(row["scan"]).stem: {"male": _male(row["gender"])}
+        | ({"site": row["site"]} if row.get("site") else {})
+        for row in rows
+    }

@@ -1,0 +1,112 @@
+"""The chapter-4 experiment end to end on a small population with truth."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from geomark.ansur import load_ansur
+from geomark.errors import InputError
+from geomark.experiment import find_subjects, run_experiment, subject_seed, summarise
+from geomark.io import write_ply
+from geomark.synth.procedural import make_body
+
+
+@pytest.fixture(scope="module")
+def population(tmp_path_factory):
+    """18 procedural subjects (nine men, nine women of ANSUR II) and a corrupt scan."""
+    folder = tmp_path_factory.mktemp("population")
+    ansur = load_ansur()
+    people = np.r_[np.flatnonzero(ansur.male)[:9], np.flatnonzero(~ansur.male)[:9]]
+    for i, person in enumerate(people):
+        body = make_body(10_000, person=int(person), rng=i)
+        write_ply(folder / f"s{i:02d}.ply", body.points)
+        meta = {
+            "truth": body.truth.to_dict(),
+            "gender": "male" if ansur.male[person] else "female",
+            "site": "north_america" if i % 2 else "italy",
+            "stature": body.stature,
+        }
+        (folder / f"s{i:02d}.json").write_text(json.dumps(meta))
+    (folder / "s99.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 5\n")
+    (folder / "s99.json").write_text(json.dumps({"truth": body.truth.to_dict(), "gender": "m"}))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def experiment(population, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    subjects = find_subjects(population)
+    calls = []
+    results = run_experiment(subjects, out, runs=2, progress=lambda d, t: calls.append((d, t)))
+    return subjects, results, out, calls
+
+
+def test_subjects_carry_truth_gender_and_site(population):
+    subjects = find_subjects(population)
+    assert [s.name for s in subjects] == [f"s{i:02d}" for i in range(18)] + ["s99"]
+    assert sum(s.male for s in subjects[:18]) == 9 and subjects[0].site == "italy"
+    with pytest.raises(InputError, match="a folder"):
+        find_subjects(population / "s00.ply")
+    empty = population.parent / "empty"
+    empty.mkdir()
+    with pytest.raises(InputError, match="got none"):
+        find_subjects(empty)
+
+
+def test_every_subject_gets_an_estimate_and_its_monte_carlo(experiment):
+    subjects, results, out, calls = experiment
+    records = results["maier2011"]
+    assert len(records) == 19 and calls[-1] == (19, 19)
+    good, bad = records[:18], records[18]
+    assert all(r["runs"].shape == (2, 13, 3) and r["source"] == "bootstrap" for r in good)
+    assert "error" in bad and "\n" not in bad["error"]
+    assert (out / "runs" / "maier2011" / "s99.json").is_file()
+
+
+def test_a_rerun_reuses_what_is_done(experiment):
+    subjects, results, out, _ = experiment
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs" / "maier2011").iterdir()}
+    calls = []
+    again = run_experiment(subjects, out, runs=2, progress=lambda d, t: calls.append((d, t)))
+    assert calls == []
+    assert stamps == {p.name: p.stat().st_mtime_ns for p in (out / "runs" / "maier2011").iterdir()}
+    np.testing.assert_array_equal(again["maier2011"][0]["runs"], results["maier2011"][0]["runs"])
+
+
+def test_summary_tables(experiment):
+    subjects, results, _, _ = experiment
+    summary = summarise(subjects, results, cv=6)
+    entry = summary["methods"]["maier2011"]
+    groups = {row["group"] for row in entry["errors"]}
+    assert groups == {"all", "italy", "north_america", "male", "female"}
+    overall = next(r for r in entry["errors"] if r["group"] == "all" and r["name"] == "all")
+    assert overall["n"] == 18 * 13 and 0 < overall["mean"] < 60
+    assert entry["failed"] == [("s99", results["maier2011"][18]["error"])]
+    assert entry["source"] == ["bootstrap"] and all(v > 0 for v in entry["spread"].values())
+    rows = entry["classification"]["lda"]
+    # nine subjects a site are too few for six folds of more than 12: only "all"
+    assert {(row["case"], row["site"]) for row in rows} == {
+        (case, "all") for case in ("I", "II", "III", "IV", "estimates")
+    }
+    assert all(0.0 <= row.get("test", row.get("kfold")) <= 1.0 for row in rows)
+    assert summary["ansur"]["lda"]["n"] == 6068
+
+
+def test_subject_seeds_are_stable_across_processes():
+    import subprocess
+    import sys
+
+    assert subject_seed("s00") == subject_seed("s00") != subject_seed("s01")
+    # not Python's hash(), which changes with every process
+    code = "from geomark.experiment import subject_seed; print(subject_seed('subject_000'))"
+    seeds = {
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True,
+            env={"PYTHONHASHSEED": str(k), "PATH": ""},
+        ).stdout.strip()
+        for k in (1, 2)
+    }  # fmt: skip
+    assert seeds == {str(subject_seed("subject_000"))}
