@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import GeomarkError, InputError
-from .markers import MARKER_NAMES, MarkerSet
+from .markers import MARKER_NAMES, MarkerSet, to_jsonable
 
 #: Scan suffixes looked for in a folder of subjects.
 SCAN_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
@@ -338,3 +338,200 @@ def _read_index(path):
         | ({"site": row["site"]} if row.get("site") else {})
         for row in rows
     }
+
+
+def write_report(subjects, results, summary, out_dir):
+    """Write the experiment's report and raw results into ``out_dir``.
+
+    ``report.md`` and ``report.html`` (the same tables, the figures as PNG
+    under ``figures/``) hold the analogues of thesis Tables 9–13 with the
+    thesis' numbers beside ours; ``results.csv`` has one row per method,
+    scan and marker (position, error, flags); ``summary.json`` the summary.
+
+    Returns
+    -------
+    dict of str to Path
+    """
+    from . import viz
+    from .classify import THESIS_ACCURACY
+    from .evaluate import THESIS_TABLE9_ROWS, marker_errors
+
+    out_dir = Path(out_dir)
+    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
+    sections, figures = [], []
+    for method, entry in summary["methods"].items():
+        records = results[method]
+        if "errors" not in entry:
+            sections.append((f"{method}: every scan failed", ["scan", "reason"], entry["failed"]))
+            continue
+        rows = [r for r in entry["errors"] if r["group"] == "all"]
+        sections.append(
+            (
+                f"{method}: marker error to truth (thesis Table 9 beside it)",
+                ["marker", "n", "mean", "min", "max", "median", "variance", "coronal mean",
+                 "bias left/back/up", "thesis mean", "thesis median", "thesis variance"],
+                [
+                    [r["name"], r["n"], *(f"{r[k]:.1f}" for k in ("mean", "min", "max", "median")),
+                     f"{r['variance']:.0f}", f"{r['coronal_mean']:.1f}",
+                     " / ".join(f"{v:+.1f}" for v in r["bias"]),
+                     *(f"{THESIS_TABLE9_ROWS[r['name']][i]:g}" for i in (0, 3, 4))]
+                    for r in rows
+                ],
+            )
+        )  # fmt: skip
+        overall = [r for r in entry["errors"] if r["name"] == "all" and r["group"] != "all"]
+        sections.append(
+            (
+                f"{method}: mean error per site and gender",
+                ["group", "markers", "mean (mm)", "median (mm)"],
+                [[r["group"], r["n"], f"{r['mean']:.1f}", f"{r['median']:.1f}"] for r in overall],
+            )
+        )
+        flags = entry["flags"]
+        sections.append(
+            (
+                f"{method}: do flags catch the gross errors?",
+                ["markers > 50 mm off", "flagged", "> 100 mm off", "of them unflagged",
+                 "markers < 25 mm off", "flagged"],
+                [[flags["gross"], _percent(flags["gross_flagged"]), flags["far"],
+                  flags["far_unflagged"], flags["good"], _percent(flags["good_flagged"])]],
+            )
+        )  # fmt: skip
+        sections.append(
+            (
+                f"{method}: Monte-Carlo spread (median over subjects of the RMS distance of "
+                f"the runs to their mean; the runs differ by {', '.join(entry['source'])})",
+                ["marker", "spread (mm)"],
+                [[name, f"{value:.2f}"] for name, value in entry["spread"].items()],
+            )
+        )
+        for classifier, cases in entry.get("classification", {}).items():
+            sections.append(
+                (
+                    f"{method}: gender classification, {classifier} (thesis Tables 10–13 "
+                    "beside it; 'estimates' = trained and tested on estimates alone)",
+                    ["case", "site", "n", "resubstitution", "k-fold", "test", "thesis"],
+                    [
+                        [c["case"], c["site"], c["n"], _percent(c.get("resubstitution")),
+                         _percent(c.get("kfold")), _percent(c.get("test")),
+                         _thesis_accuracy(THESIS_ACCURACY, c)]
+                        for c in cases
+                    ],
+                )
+            )  # fmt: skip
+        if entry["failed"]:
+            sections.append((f"{method}: scans refused", ["scan", "reason"], entry["failed"]))
+        path = out_dir / "figures" / f"{method}_errors.png"
+        viz.plot_error_histograms(entry["error_matrix"], title=f"{method}: error", path=path)
+        figures.append((f"{method}: error histograms", path))
+        to_mean, to_truth = _mahalanobis(subjects, records)
+        if np.isfinite(to_mean).any():
+            for label, distances in (("to the runs' mean", to_mean), ("to truth", to_truth)):
+                path = out_dir / "figures" / f"{method}_mahalanobis_{label.split()[-1]}.png"
+                viz.plot_mahalanobis(distances, title=f"{method}: Mahalanobis {label}", path=path)
+                figures.append((f"{method}: Mahalanobis distances {label}", path))
+    sections.append(
+        (
+            "Real-data ceiling: the 12 features measured on ANSUR II",
+            ["classifier", "n", "resubstitution", "k-fold"],
+            [[c, r["n"], _percent(r["resubstitution"]), _percent(r["kfold"])]
+             for c, r in summary["ansur"].items()],
+        )
+    )  # fmt: skip
+    paths = {
+        "markdown": out_dir / "report.md",
+        "html": out_dir / "report.html",
+        "csv": out_dir / "results.csv",
+        "json": out_dir / "summary.json",
+    }
+    paths["markdown"].write_text(_markdown(sections, figures, out_dir), encoding="utf-8")
+    paths["html"].write_text(_html(sections, figures, out_dir), encoding="utf-8")
+    with open(paths["csv"], "w", encoding="utf-8", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["method", "scan", "marker", "x", "y", "z", "units", "error_mm", "flags"])
+        for method, records in results.items():
+            for subject, record in zip(subjects, records):
+                if "error" in record:
+                    writer.writerow([method, subject.name, "", "", "", "", "", "", record["error"]])
+                    continue
+                estimate = _marker_set(record, record["markers"], method)
+                errors = marker_errors(estimate, subject.truth)
+                for name, xyz, error in zip(MARKER_NAMES, record["markers"], errors):
+                    writer.writerow(
+                        [method, subject.name, name, *(f"{v:.3f}" for v in xyz),
+                         record["units"], f"{error:.2f}", ";".join(record["flags"][name])]
+                    )  # fmt: skip
+    paths["json"].write_text(json.dumps(to_jsonable(summary), indent=1), encoding="utf-8")
+    return paths
+
+
+def _mahalanobis(subjects, records):
+    """(runs, 13) Mahalanobis distances of every run to its mean and to truth, pooled."""
+    from .stats import mahalanobis
+    from .units import mm_per_unit
+
+    to_mean, to_truth = [], []
+    for subject, record in zip(subjects, records):
+        if "error" in record or len(record["runs"]) < 4:
+            continue
+        runs = record["runs"]
+        mean = runs.mean(axis=0)
+        truth = subject.truth.to_array() * mm_per_unit(subject.truth.units)
+        truth = truth / mm_per_unit(record["units"])
+        a, b = np.full(runs.shape[:2], np.nan), np.full(runs.shape[:2], np.nan)
+        for m in range(len(MARKER_NAMES)):
+            cov = np.cov(runs[:, m].T)
+            try:
+                a[:, m] = mahalanobis(runs[:, m], mean[m], cov)
+                b[:, m] = mahalanobis(runs[:, m], truth[m], cov)
+            except InputError:
+                continue  # runs that do not spread in 3-D have no such distance
+        to_mean.append(a)
+        to_truth.append(b)
+    if not to_mean:
+        empty = np.full((0, len(MARKER_NAMES)), np.nan)
+        return empty, empty
+    return np.concatenate(to_mean), np.concatenate(to_truth)
+
+
+def _percent(value):
+    return "" if value is None or not np.isfinite(value) else f"{100 * value:.1f} %"
+
+
+def _thesis_accuracy(table, row):
+    if row["site"] != "all" or row["case"] not in table:
+        return ""
+    value = table[row["case"]].get("test", table[row["case"]].get("kfold"))
+    return _percent(value)
+
+
+def _markdown(sections, figures, out_dir):
+    lines = ["# geomark experiment", ""]
+    for title, header, rows in sections:
+        lines += [f"## {title}", "", "| " + " | ".join(header) + " |"]
+        lines += ["|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in rows]
+        lines.append("")
+    for title, path in figures:
+        lines += [f"## {title}", "", f"![{title}]({path.relative_to(out_dir)})", ""]
+    return "\n".join(lines)
+
+
+def _html(sections, figures, out_dir):
+    from html import escape
+
+    parts = ["<!doctype html><meta charset='utf-8'><title>geomark experiment</title>",
+             "<style>body{font-family:sans-serif;max-width:80em;margin:auto}"
+             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"
+             "</style><h1>geomark experiment</h1>"]  # fmt: skip
+    for title, header, rows in sections:
+        parts.append(f"<h2>{escape(title)}</h2><table><tr>")
+        parts += [f"<th>{escape(str(h))}</th>" for h in header]
+        parts.append("</tr>")
+        for row in rows:
+            parts.append("<tr>" + "".join(f"<td>{escape(str(v))}</td>" for v in row) + "</tr>")
+        parts.append("</table>")
+    for title, path in figures:
+        src = escape(str(path.relative_to(out_dir)))
+        parts.append(f"<h2>{escape(title)}</h2><img src='{src}' alt='{escape(title)}'>")
+    return "\n".join(parts) + "\n"

@@ -163,3 +163,80 @@ def _draw_markers(ax, markers2d, flags):
             textcoords="offset points",
         )
     ax.legend(loc="upper left", fontsize="small", framealpha=0.8)
+
+
+def plot_error_histograms(errors, *, title="", path=None):
+    """Histograms of each marker's error over many scans, thesis Table 9 in pictures.
+
+    Parameters
+    ----------
+    errors : (k, 13) float
+        mm, :data:`~geomark.markers.MARKER_NAMES` order (nan: left out).
+    title : str
+    path : str or os.PathLike, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    errors = np.asarray(errors, dtype=np.float64).reshape(-1, len(MARKER_NAMES))
+    fig = Figure(figsize=(14.0, 8.0), layout="constrained")
+    axes = fig.subplots(3, 5).ravel()
+    finite = errors[np.isfinite(errors)]
+    top = float(np.percentile(finite, 99)) if finite.size else 1.0
+    bins = np.linspace(0.0, max(top, 1.0), 30)
+    for ax, name, column in zip(axes, MARKER_NAMES, errors.T):
+        column = column[np.isfinite(column)]
+        ax.hist(np.minimum(column, bins[-1]), bins=bins, color="tab:blue")
+        if column.size:
+            ax.axvline(np.mean(column), c="k", lw=1)
+        ax.set_title(f"{name.replace('_', ' ')}: mean {np.mean(column):.1f} mm", fontsize=9)
+    for ax in axes[len(MARKER_NAMES) :]:
+        ax.axis("off")
+    axes[10].set_xlabel("3-D error (mm)")
+    fig.suptitle(title)
+    if path is not None:
+        fig.savefig(path, dpi=90)
+    return fig
+
+
+def plot_mahalanobis(distances, *, dims=3, title="", path=None):
+    """Histograms of Mahalanobis distances per marker with 1σ/2σ/3σ bounds (thesis Figs. 56–57).
+
+    Parameters
+    ----------
+    distances : (r, 13) float
+        Distances (of Monte-Carlo runs to their mean, or to truth), pooled
+        over subjects; nan where a marker's runs had no covariance.
+    dims : int
+        Dimension of the distribution the distances were measured in.
+    title : str
+    path : str or os.PathLike, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    from .stats import sigma_bounds
+
+    distances = np.asarray(distances, dtype=np.float64).reshape(-1, len(MARKER_NAMES))
+    bounds = sigma_bounds(dims)
+    fig = Figure(figsize=(14.0, 8.0), layout="constrained")
+    axes = fig.subplots(3, 5).ravel()
+    for ax, name, column in zip(axes, MARKER_NAMES, distances.T):
+        column = column[np.isfinite(column)]
+        ax.hist(column, bins=30, color="tab:orange")
+        for k, bound in enumerate(bounds, start=1):
+            ax.axvline(bound, c="k", lw=0.8, ls=("-", "--", ":")[k - 1])
+        ax.set_title(name.replace("_", " "), fontsize=9)
+    for ax in axes[len(MARKER_NAMES) :]:
+        ax.axis("off")
+    axes[10].set_xlabel("Mahalanobis distance (lines: 1σ, 2σ, 3σ)")
+    fig.suptitle(title)
+    if path is not None:
+        fig.savefig(path, dpi=90)
+    return fig

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import csv
 import json
+import re
 
 import numpy as np
 import pytest
@@ -110,3 +112,25 @@ def test_subject_seeds_are_stable_across_processes():
         for k in (1, 2)
     }  # fmt: skip
     assert seeds == {str(subject_seed("subject_000"))}
+
+
+def test_report_files_hold_the_tables_and_figures(experiment, tmp_path):
+    from geomark.experiment import write_report
+
+    subjects, results, _, _ = experiment
+    summary = summarise(subjects, results, cv=6)
+    paths = write_report(subjects, results, summary, tmp_path)
+    markdown = paths["markdown"].read_text()
+    assert "thesis Table 9" in markdown and "| all | 234 |" in markdown
+    assert "Real-data ceiling" in markdown and "s99" in markdown
+    html = paths["html"].read_text()
+    assert html.count("<table>") == markdown.count("\n## ") - html.count("<img")
+    for src in re.findall(r"src='([^']+)'", html):
+        assert (tmp_path / src).stat().st_size > 10_000  # a drawn PNG
+    with open(paths["csv"], newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 18 * 13 + 1
+    errors = [float(r["error_mm"]) for r in rows if r["marker"]]
+    mean = next(r for r in summary["methods"]["maier2011"]["errors"] if r["name"] == "all")
+    assert np.mean(errors) == pytest.approx(mean["mean"], abs=0.01)
+    assert json.loads(paths["json"].read_text())["ansur"]["lda"]["n"] == 6068
