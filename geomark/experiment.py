@@ -161,7 +161,9 @@ def run_experiment(subjects, out_dir, *, methods=("maier2011",), runs=10, n_jobs
     else:
         context = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(int(n_jobs), mp_context=context) as pool:
-            for _ in concurrent.futures.as_completed([pool.submit(_one, job) for job in jobs]):
+            futures = [pool.submit(_one, job) for job in jobs]
+            for future in concurrent.futures.as_completed(futures):
+                future.result()  # a worker's failure is the caller's, not lost
                 done += 1
                 if progress:
                     progress(done, total)
