@@ -6,7 +6,7 @@ STAMP := $(VENV)/.geomark-installed
 SAMPLE ?= data_samples/subject_000
 OUT ?= out
 
-.PHONY: demo test bench lint setup clean
+.PHONY: demo test bench lint setup clean notebooks
 
 $(STAMP): pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh $(VENV)
@@ -25,6 +25,10 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	@for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+# notebooks/NN_*.py (jupytext py:percent) are the source; this writes the .ipynb beside them
+notebooks: $(STAMP)
+	$(VENV)/bin/jupytext --to ipynb notebooks/[0-9][0-9]_*.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

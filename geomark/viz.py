@@ -240,3 +240,192 @@ def plot_mahalanobis(distances, *, dims=3, title="", path=None):
     if path is not None:
         fig.savefig(path, dpi=90)
     return fig
+
+
+#: At most this many scan points are drawn by :func:`show3d` (a browser keeps
+#: ~30 k points interactive; a scan has ~250 k).
+MAX_3D_POINTS = 30_000
+
+
+def show3d(
+    scan, markers=None, truth=None, *, max_points=MAX_3D_POINTS, rng=0, title=None, path=None
+):
+    """An interactive 3-D view of a scan, its markers and their truth (plotly).
+
+    The figure has one trace per kind, named so that code (and tests) can
+    find them: ``"scan"`` (the points, a random subset of at most
+    ``max_points``), ``"markers"`` (the 13 estimated markers, labelled),
+    ``"truth"`` (the 13 truth markers) and ``"error"`` (one line from each
+    truth marker to its estimate; hovering shows the distance in mm). It
+    renders offline in a notebook and in a standalone HTML file
+    (:func:`write_html`).
+
+    Parameters
+    ----------
+    scan : geomark.io.Scan or (n, 3) float
+        The points, in the scan's own frame and units.
+    markers : MarkerSet, optional
+        Estimated markers of that scan (same frame and units, as
+        :func:`geomark.estimate_markers` returns them).
+    truth : MarkerSet, optional
+        Truth markers in the scan's frame; converted to the markers' units
+        when they differ.
+    max_points : int
+        Largest number of scan points drawn, >= 1.
+    rng : int or numpy.random.Generator
+        Seed of the subset of points drawn.
+    title : str, optional
+        Default: the scan's name and, with a truth, the mean error.
+    path : str or os.PathLike, optional
+        Also write the figure there as a standalone HTML file (:func:`write_html`).
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+
+    Raises
+    ------
+    InputError
+        Points that are not (n, 3) finite numbers, or a ``max_points`` below 1.
+    MissingExtraError
+        plotly is not installed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> fig = show3d(np.random.default_rng(0).normal(size=(500, 3)), max_points=100)
+    >>> [trace.name for trace in fig.data], len(fig.data[0].x)
+    (['scan'], 100)
+    """
+    from ._validation import check_points, check_rng
+    from .errors import InputError, require
+
+    go = require("plotly.graph_objects", "notebooks")
+    points = check_points(getattr(scan, "points", scan), name="scan points")
+    if not isinstance(max_points, (int, np.integer)) or isinstance(max_points, bool):
+        max_points = 0
+    if max_points < 1:
+        raise InputError(f"expected max_points as a positive integer, got {max_points!r}")
+    if len(points) > max_points:
+        keep = np.sort(check_rng(rng).choice(len(points), size=int(max_points), replace=False))
+        points = points[keep]
+    units = markers.units if markers is not None else getattr(scan, "units", None) or ""
+    up = (markers.frame.get("up") if markers is not None else None) or (0.0, 0.0, 1.0)
+    up = [float(v) for v in up]
+    fig = go.Figure()
+    fig.add_trace(
+        go.Scatter3d(
+            name="scan",
+            x=points[:, 0],
+            y=points[:, 1],
+            z=points[:, 2],
+            mode="markers",
+            marker={"size": 1.5, "color": "#7f7f7f", "opacity": 0.4},
+            hoverinfo="skip",
+        )
+    )
+    errors = None
+    if markers is not None:
+        estimated = markers.to_array()
+        flags = [", ".join(markers.flags[name]) or "no flags" for name in MARKER_NAMES]
+        fig.add_trace(_marker_trace(go, "markers", estimated, flags, "#d62728", units))
+    if truth is not None:
+        from .units import mm_per_unit
+
+        target = units or truth.units
+        true = truth.to_array() * mm_per_unit(truth.units) / mm_per_unit(target)
+        fig.add_trace(_marker_trace(go, "truth", true, ["truth"] * len(true), "#2ca02c", target))
+        if markers is not None:
+            from .evaluate import marker_errors
+
+            errors = marker_errors(markers, truth)
+            fig.add_trace(_error_trace(go, estimated, true, errors))
+    if title is None:
+        title = getattr(scan, "name", "") or "scan"
+        if errors is not None:
+            mean, worst = np.nanmean(errors), np.nanmax(errors)
+            title += f": error vs truth mean {mean:.1f} mm, max {worst:.1f} mm"
+    fig.update_layout(
+        title=title,
+        scene={
+            "aspectmode": "data",
+            "xaxis_title": "x",
+            "yaxis_title": "y",
+            "zaxis_title": "z",
+            # the whole body from the front-left, the scan's up direction up
+            "camera": {"up": dict(zip("xyz", up)), "eye": {"x": 1.0, "y": -2.8, "z": 0.5}},
+        },
+        legend={"itemsizing": "constant"},
+        margin={"l": 0, "r": 0, "t": 40, "b": 0},
+    )
+    if path is not None:
+        write_html(fig, path)
+    return fig
+
+
+def write_html(fig, path):
+    """Write a plotly figure as one standalone HTML file that works offline.
+
+    plotly.js is embedded (no CDN), and the file is written atomically: whole
+    or not at all.
+
+    Parameters
+    ----------
+    fig : plotly.graph_objects.Figure
+        E.g. from :func:`show3d`.
+    path : str or os.PathLike
+        Ending in ``.html`` or ``.htm``.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    InputError
+        A path that cannot take the file (see :func:`geomark.io.check_output_path`).
+    """
+    from .io import _write_atomic, check_output_path
+
+    path = check_output_path(path, what="HTML view", suffixes=(".html", ".htm"))
+    html = fig.to_html(include_plotlyjs=True, full_html=True, div_id="geomark-view")
+    return _write_atomic(path, lambda f: f.write(html.encode("utf-8")), what="HTML view")
+
+
+def _marker_trace(go, name, xyz, notes, colour, units):
+    """The 13 markers as labelled points; hovering names each with its note."""
+    symbol = "circle" if name == "markers" else "diamond"
+    labels = [marker.replace("_", " ") for marker in MARKER_NAMES]
+    return go.Scatter3d(
+        name=name,
+        x=xyz[:, 0],
+        y=xyz[:, 1],
+        z=xyz[:, 2],
+        mode="markers+text" if name == "markers" else "markers",
+        text=labels,
+        textfont={"size": 10},
+        customdata=notes,
+        marker={"size": 4, "color": colour, "symbol": symbol},
+        hovertemplate=f"%{{text}} ({name})<br>%{{x:.1f}}, %{{y:.1f}}, %{{z:.1f}} {units}"
+        "<br>%{customdata}<extra></extra>",
+    )
+
+
+def _error_trace(go, estimated, true, errors):
+    """One line per marker from truth to estimate, broken by gaps (None)."""
+    xyz = [[], [], []]
+    text = []
+    for name, a, b, error in zip(MARKER_NAMES, true, estimated, errors):
+        for axis in range(3):
+            xyz[axis] += [float(a[axis]), float(b[axis]), None]
+        text += [f"{name.replace('_', ' ')}: {error:.1f} mm"] * 2 + [None]
+    return go.Scatter3d(
+        name="error",
+        x=xyz[0],
+        y=xyz[1],
+        z=xyz[2],
+        mode="lines",
+        line={"color": "#ff7f0e", "width": 5},
+        text=text,
+        hovertemplate="%{text}<extra>error</extra>",
+    )

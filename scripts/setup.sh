@@ -24,6 +24,20 @@ if [ "$(uname -s)" = Linux ] && ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.
   fi
 fi
 
+# The browser test of the HTML view (tests/test_show3d.py) drives Debian's
+# chromium (playwright only steers it: it never downloads a browser).
+if [ "$(uname -s)" = Linux ] && [ ! -x /usr/bin/chromium ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "installing chromium (browser test of geomark's HTML view)"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+  else
+    echo "The browser test needs Debian's chromium. Run:" >&2
+    echo "  sudo apt-get install -y chromium" >&2
+    exit 1
+  fi
+fi
+
 [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
 pip=("$venv/bin/python" -m pip install --quiet --disable-pip-version-check)
 # The CPU build of torch must be in place before anny (the synth extra) asks for
@@ -31,4 +45,4 @@ pip=("$venv/bin/python" -m pip install --quiet --disable-pip-version-check)
 if ! "$venv/bin/python" -c 'import torch' 2>/dev/null; then
   "${pip[@]}" "torch==2.13.0"
 fi
-"${pip[@]}" -e ".[synth,dev]"
+"${pip[@]}" -e ".[synth,dev,notebooks,dask]"
