@@ -217,6 +217,7 @@ def summarise(subjects, results, *, cv=10, classifiers=("lda",), rng=0):
             axis=0,
         )
         entry = {
+            "normality": _normality([r["runs"] for _, r in ok]),
             "errors": table["rows"] + [row for row in by_gender["rows"] if row["group"] != "all"],
             "error_matrix": table["errors"],
             "flags": flag_summary(estimates, table["errors"]),
@@ -252,6 +253,31 @@ def summarise(subjects, results, *, cv=10, classifiers=("lda",), rng=0):
             }
         summary["methods"][method] = entry
     return summary
+
+
+def _normality(all_runs):
+    """Per marker: the share of subjects whose Monte-Carlo runs pass each normality test."""
+    from .stats import normality_tests
+
+    passed = {name: {} for name in MARKER_NAMES}
+    tested = dict.fromkeys(MARKER_NAMES, 0)
+    for runs in all_runs:
+        if len(runs) < 4:
+            continue  # Royston's test needs four runs, the others a covariance
+        for m, name in enumerate(MARKER_NAMES):
+            try:
+                tests = normality_tests(runs[:, m])
+            except InputError:
+                continue  # runs that do not spread in 3-D
+            tested[name] += 1
+            for test in tests.values():
+                passed[name][test.name] = passed[name].get(test.name, 0) + int(test.normal)
+    return {
+        name: {"subjects": tested[name]}
+        | {test: count / tested[name] for test, count in passed[name].items()}
+        for name in MARKER_NAMES
+        if tested[name]
+    }
 
 
 def subject_seed(name):
@@ -407,6 +433,19 @@ def write_report(subjects, results, summary, out_dir):
                 [[name, f"{value:.2f}"] for name, value in entry["spread"].items()],
             )
         )
+        if entry["normality"]:
+            tests = ("mardia_skewness", "mardia_kurtosis", "royston", "henze_zirkler")
+            sections.append(
+                (
+                    f"{method}: share of subjects whose Monte-Carlo runs are normal at 5 % "
+                    "(thesis §4.4)",
+                    ["marker", "subjects", *tests],
+                    [
+                        [name, result["subjects"], *(_percent(result.get(t)) for t in tests)]
+                        for name, result in entry["normality"].items()
+                    ],
+                )
+            )
         for classifier, cases in entry.get("classification", {}).items():
             sections.append(
                 (

@@ -13,6 +13,7 @@ from geomark.ansur import load_ansur
 from geomark.errors import InputError
 from geomark.experiment import find_subjects, run_experiment, subject_seed, summarise
 from geomark.io import write_ply
+from geomark.markers import MARKER_NAMES
 from geomark.synth.procedural import make_body
 
 
@@ -134,3 +135,20 @@ def test_report_files_hold_the_tables_and_figures(experiment, tmp_path):
     mean = next(r for r in summary["methods"]["maier2011"]["errors"] if r["name"] == "all")
     assert np.mean(errors) == pytest.approx(mean["mean"], abs=0.01)
     assert json.loads(paths["json"].read_text())["ansur"]["lda"]["n"] == 6068
+
+
+def test_normality_shares_per_marker():
+    from geomark.experiment import _normality
+
+    rng = np.random.default_rng(4)
+    normal = [rng.normal(size=(40, 13, 3)) for _ in range(5)]
+    bimodal = [r.copy() for r in normal]
+    for runs in bimodal:
+        runs[:20, 0] += [12.0, 0.0, 0.0]  # the head's runs fall in two clusters
+    shares = _normality(normal)
+    assert set(shares) == set(MARKER_NAMES) and shares["head"]["subjects"] == 5
+    assert shares["head"]["henze_zirkler"] >= 0.8 and shares["head"]["royston"] >= 0.8
+    split = _normality(bimodal)
+    assert split["head"]["henze_zirkler"] == 0.0 and split["head"]["royston"] == 0.0
+    # too few runs to test anything: nothing is claimed
+    assert _normality([r[:3] for r in normal]) == {}
