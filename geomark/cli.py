@@ -27,6 +27,7 @@ import json
 import logging
 import os
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -37,8 +38,11 @@ from .errors import GeomarkError, InputError
 from .estimate import METHODS
 from .markers import MARKER_NAMES, MarkerSet
 
-#: Suffixes ``--out`` accepts for marker files (what :func:`geomark.io.write_markers` writes).
-MARKER_SUFFIXES = (".json", ".csv")
+#: Suffixes ``--out`` accepts for marker files (what :func:`geomark.export.write_marker_file`
+#: writes: marker JSON, CSV, a one-frame C3D, an OpenSim .trc).
+MARKER_SUFFIXES = (".json", ".csv", ".c3d", ".trc")
+#: Suffixes ``--html`` accepts.
+HTML_SUFFIXES = (".html", ".htm")
 #: Suffixes ``estimate --plot`` accepts: the formats matplotlib's Agg canvas writes
 #: with matplotlib's own dependencies (not PGF, which needs LaTeX, nor the
 #: headerless raw/rgba buffers, nor GIF/AVIF, which depend on how Pillow was built).
@@ -99,7 +103,7 @@ def _parser():
 
     truth = sub.add_parser("truth", help="truth markers from a CAESAR .lnd landmark file")
     truth.add_argument("landmarks", help="CAESAR .lnd file")
-    truth.add_argument("--out", help="write the marker JSON (or .csv) here too")
+    truth.add_argument("--out", help="write the markers here too (.json, .csv, .c3d, .trc)")
     truth.set_defaults(run=_truth)
 
     est = sub.add_parser("estimate", help="estimate the 13 markers of a scan")
@@ -111,7 +115,10 @@ def _parser():
     )
     est.add_argument("--rng", type=_seed, default=0, help="random seed (default 0)")
     est.add_argument("--units", choices=["mm", "cm", "m"], help="declare the scan's units")
-    est.add_argument("--out", help="write the marker JSON (or .csv) here")
+    est.add_argument("--out", help="write the markers here (.json, .csv, .c3d or .trc)")
+    est.add_argument(
+        "--html", help="write an interactive 3-D view (standalone HTML, works offline)"
+    )
     est.add_argument(
         "--plot",
         help="write a figure of the method's stages ("
@@ -138,6 +145,69 @@ def _parser():
     synth.add_argument("--scanner", choices=["wb4", "flash"], default="wb4")
     synth.add_argument("--jobs", type=_positive, default=1, help="parallel worker processes")
     synth.set_defaults(run=_synth)
+
+    batch = sub.add_parser(
+        "batch",
+        help="estimate many scans in parallel: a marker JSON each, summary.csv, errors.csv",
+    )
+    batch.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="INPUT",
+        help="scan files, folders, globs or manifest CSVs (path, subject, gender, site)",
+    )
+    batch.add_argument("--out", required=True, help="output folder")
+    batch.add_argument(
+        "--method", default="maier2011", help="see 'geomark methods' (default maier2011)"
+    )
+    batch.add_argument("--workers", type=_positive, help="worker processes (default: the CPUs)")
+    batch.add_argument(
+        "--scheduler",
+        help="'local' for a Dask LocalCluster, or tcp://HOST:PORT of a running one "
+        "('dask scheduler', 'dask worker ADDRESS'); default: a local process pool",
+    )
+    batch.add_argument("--resume", action="store_true", help="skip scans already estimated")
+    batch.add_argument("--runs", type=_positive, default=1, help="Monte-Carlo runs per scan")
+    batch.add_argument("--rng", type=_seed, default=0, help="batch seed (default 0)")
+    batch.add_argument("--timeout", type=float, help="seconds after which a scan is cut off")
+    batch.add_argument(
+        "--formats",
+        default="json",
+        help="files per scan, comma-separated: json (always), c3d, trc (default json)",
+    )
+    shown = batch.add_mutually_exclusive_group()
+    shown.add_argument("--quiet", action="store_true", help="print only the final summary")
+    shown.add_argument(
+        "--log-json",
+        action="store_true",
+        help="print one JSON line per scan and a final one, no progress bar",
+    )
+    batch.set_defaults(run=_batch)
+
+    exp = sub.add_parser(
+        "experiment",
+        help="the thesis' chapter 4 on scans with truth: errors, Monte Carlo, classification",
+    )
+    exp.add_argument(
+        "--scans", required=True, help="folder of scans, each with <stem>.json or <stem>.lnd"
+    )
+    exp.add_argument("--out", required=True, help="report folder (reused: done scans are kept)")
+    exp.add_argument("--runs", type=_positive, default=10, help="Monte-Carlo runs (default 10)")
+    exp.add_argument(
+        "--methods", default="maier2011", help="comma-separated methods (default maier2011)"
+    )
+    exp.add_argument("--index", help="CSV of scan, gender[, site] for .lnd subjects")
+    exp.add_argument("--jobs", type=_positive, default=1, help="worker processes")
+    exp.add_argument(
+        "--classifiers",
+        default="lda,logistic",
+        help="comma-separated: lda, qda, logistic, linear_svm, gradient_boosting",
+    )
+    exp.add_argument(
+        "--synth", type=_positive, help="first make this many geomark.synth subjects in --scans"
+    )
+    exp.add_argument("--seed", type=_seed, default=0, help="seed of --synth (default 0)")
+    exp.set_defaults(run=_experiment)
     return parser
 
 
@@ -181,14 +251,14 @@ def _info(args):
 
 
 def _truth(args):
-    from .io import write_markers
+    from .export import write_marker_file
     from .truth import truth_markers
 
     out = _output_path("--out", args.out, MARKER_SUFFIXES, args.landmarks)
     markers = truth_markers(_read_landmarks(args.landmarks), scan=Path(args.landmarks).name)
     if out is not None:
         with _writing("--out", out):
-            write_markers(out, markers)
+            write_marker_file(out, markers)
     print(json.dumps(markers.to_dict(), indent=2, allow_nan=False))
 
 
@@ -200,6 +270,7 @@ def _estimate(args):
         raise InputError(f"expected --method one of {', '.join(METHODS)}, got {args.method!r}")
     out = _output_path("--out", args.out, MARKER_SUFFIXES, args.scan, args.truth)
     plot = _output_path("--plot", args.plot, PLOT_SUFFIXES, args.scan, args.truth)
+    html = _output_path("--html", args.html, HTML_SUFFIXES, args.scan, args.truth)
     scan = read_scan(args.scan, units=args.units)
     _note_dropped_rows(scan)
     truth = _read_truth(args.truth) if args.truth is not None else None
@@ -210,6 +281,11 @@ def _estimate(args):
 
         errors = marker_errors(markers, truth)
     _write_results(markers, out, stages, truth, plot)
+    if html is not None:
+        from .viz import show3d
+
+        with _writing("--html", html):
+            show3d(scan, markers, truth, path=html)
     if args.table:
         _print_table(markers, errors)
         if plot is not None:
@@ -222,6 +298,41 @@ def _estimate(args):
             for name, e in zip(MARKER_NAMES, errors)
         }
     print(json.dumps(data, indent=2, allow_nan=False))
+
+
+def _experiment(args):
+    from .classify import CLASSIFIERS
+    from .experiment import find_subjects, run_experiment, summarise, write_report
+
+    methods = [m for m in args.methods.split(",") if m]
+    unknown = [m for m in methods if m not in METHODS]
+    if not methods or unknown:
+        raise InputError(f"expected --methods from {', '.join(METHODS)}, got {args.methods!r}")
+    classifiers = [c for c in args.classifiers.split(",") if c]
+    if not classifiers or set(classifiers) - set(CLASSIFIERS):
+        raise InputError(
+            f"expected --classifiers from {', '.join(CLASSIFIERS)}, got {args.classifiers!r}"
+        )
+    out = _check_output_dir(args.out)
+    if args.synth:
+        from .errors import require
+
+        require("anny", "synth")
+        from .synth import generate_population
+
+        scans = _check_output_dir(args.scans)
+        generate_population(args.synth, scans, seed=args.seed, n_jobs=args.jobs, progress=False)
+    subjects = find_subjects(args.scans, index=args.index)
+    bar = _ProgressBar(True)
+    results = run_experiment(
+        subjects, out, methods=methods, runs=args.runs, n_jobs=args.jobs,
+        progress=lambda done, total: bar.update({"count": done, "total": total}),
+    )  # fmt: skip
+    bar.close()
+    summary = summarise(subjects, results, classifiers=classifiers)
+    paths = write_report(subjects, results, summary, out)
+    for kind, path in paths.items():
+        print(f"{kind:<9} {path}")
 
 
 def _methods(args):
@@ -247,6 +358,92 @@ def _synth(args):
         progress=sys.stderr is not None and sys.stderr.isatty(),
     )
     print(f"wrote {len(outputs)} subjects to {out}")
+
+
+def _batch(args):
+    from .batch import run_batch
+
+    out = _check_output_dir(args.out)
+    if args.timeout is not None and not args.timeout > 0:
+        raise InputError(f"expected --timeout as positive seconds, got {args.timeout}")
+    bar = _ProgressBar(enabled=not (args.quiet or args.log_json))
+
+    def progress(event):
+        if args.log_json:
+            print(json.dumps(event), flush=True)
+        bar.update(event)
+
+    try:
+        result = run_batch(
+            args.inputs,
+            out,
+            method=args.method,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            resume=args.resume,
+            runs=args.runs,
+            seed=args.rng,
+            timeout=args.timeout,
+            formats=args.formats.split(","),
+            progress=progress,
+        )
+    finally:
+        bar.close()
+    totals = {
+        "done": result.done,
+        "skipped": result.skipped,
+        "failed": result.failed,
+        "total": result.total,
+        "seconds": round(result.seconds, 2),
+        "scans_per_second": round(result.scans_per_second, 3),
+        "summary": str(result.summary),
+        "errors": str(result.errors),
+    }
+    if args.log_json:
+        print(json.dumps({"final": totals}))
+    else:
+        print(
+            f"done {result.done}, skipped {result.skipped}, failed {result.failed} of "
+            f"{result.total} in {result.seconds:.1f} s ({result.scans_per_second:.2f} scans/s); "
+            f"summary {result.summary}"
+        )
+    if result.failed:
+        raise InputError(
+            f"expected every scan to be estimated, got {result.failed} failed: see {result.errors}"
+        )
+
+
+class _ProgressBar:
+    """tqdm's bar (rate, ETA) on a terminal's stderr; a plain counter line without tqdm."""
+
+    def __init__(self, enabled):
+        self.bar = None
+        self.enabled = enabled and sys.stderr is not None and sys.stderr.isatty()
+        self.start = None
+
+    def update(self, event):
+        if not self.enabled:
+            return
+        if self.bar is None:
+            try:
+                from tqdm import tqdm
+            except ImportError:
+                tqdm = None
+            self.start = time.perf_counter()
+            self.bar = tqdm and tqdm(total=event["total"], unit="scan", file=sys.stderr)
+        if self.bar:
+            self.bar.update(1)
+            return
+        count, total = event["count"], event["total"]
+        rate = count / max(time.perf_counter() - self.start, 1e-9)
+        eta = (total - count) / rate
+        sys.stderr.write(f"\r{count}/{total} scans, {rate:.2f} scans/s, ETA {eta:.0f} s")
+
+    def close(self):
+        if self.bar:
+            self.bar.close()
+        elif self.enabled and self.start is not None:
+            sys.stderr.write("\n")
 
 
 # --- helpers -----------------------------------------------------------------
@@ -317,24 +514,23 @@ def _fileno(stream):
         return None  # None (closed at start), or no descriptor (StringIO, pytest's capture)
 
 
-def _seed(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer seed, got {value}")
-    return value
+def _integer(minimum, what):
+    """An argparse type: an int of at least ``minimum``, else a one-line usage error."""
+
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {value}")
+        return value
+
+    return parse
 
 
-def _positive(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+_seed = _integer(0, "a non-negative integer seed")
+_positive = _integer(1, "a positive integer")
 
 
 def _output_path(option, value, suffixes, *inputs):
@@ -417,7 +613,7 @@ def _write_results(markers, out, stages, truth, plot):
     through a temporary name) and the figure renamed into place, the only
     step after the marker file and one that cannot run out of space.
     """
-    from .io import write_markers
+    from .export import write_marker_file
 
     staged = None
     try:
@@ -429,7 +625,7 @@ def _write_results(markers, out, stages, truth, plot):
                 plot_stages(stages, truth=truth, path=staged)
         if out is not None:
             with _writing("--out", out):
-                write_markers(out, markers)
+                write_marker_file(out, markers)
         if staged is not None:
             with _writing("--plot", plot):
                 staged.replace(plot)

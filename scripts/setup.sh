@@ -45,4 +45,4 @@ pip=("$venv/bin/python" -m pip install --quiet --disable-pip-version-check)
 if ! "$venv/bin/python" -c 'import torch' 2>/dev/null; then
   "${pip[@]}" "torch==2.13.0"
 fi
-"${pip[@]}" -e ".[synth,dev,notebooks,dask]"
+"${pip[@]}" -e ".[synth,dev,notebooks,dask,export]"

@@ -101,3 +101,31 @@ def test_synth_writes_its_subjects_quietly_off_a_terminal(tmp_path):
         "synth_00000.lnd",
         "synth_00000.ply",
     ]
+
+
+@pytest.mark.parametrize("suffix", [".c3d", ".trc"])
+def test_estimate_writes_motion_capture_files_and_an_html_view(tmp_path, suffix):
+    proc = run_cli(
+        "estimate", SAMPLES / "subject_003.ply", "--out", tmp_path / f"m{suffix}",
+        "--html", tmp_path / "view.html", check=True,
+    )  # fmt: skip
+    printed = np.array([json.loads(proc.stdout)["markers"][name] for name in MARKER_NAMES])
+    if suffix == ".c3d":
+        import ezc3d
+
+        c3d = ezc3d.c3d(str(tmp_path / "m.c3d"))
+        labels = c3d["parameters"]["POINT"]["LABELS"]["value"]
+        points = c3d["data"]["points"][:3, :, 0].T
+        assert labels == list(MARKER_NAMES)
+    else:
+        import opensim
+
+        table = opensim.TimeSeriesTableVec3(str(tmp_path / "m.trc"))
+        labels = list(table.getColumnLabels())
+        row = table.getRowAtIndex(0)
+        points = np.array([[row[i][k] for k in range(3)] for i in range(len(labels))])
+        assert labels == list(MARKER_NAMES)
+    np.testing.assert_allclose(points, printed, atol=1e-3)
+    html = (tmp_path / "view.html").read_text()
+    assert "<script src=" not in html and "left knee" in html
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([f"m{suffix}", "view.html"])
