@@ -152,3 +152,34 @@ def test_normality_shares_per_marker():
     assert split["head"]["henze_zirkler"] == 0.0 and split["head"]["royston"] == 0.0
     # too few runs to test anything: nothing is claimed
     assert _normality([r[:3] for r in normal]) == {}
+
+
+def test_the_experiment_command_resumes_and_writes_the_report(experiment, population, capsys):
+    from geomark import cli
+
+    _, _, out, _ = experiment
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs" / "maier2011").iterdir()}
+    argv = ["experiment", "--scans", str(population), "--out", str(out), "--runs", "2",
+            "--classifiers", "lda"]  # fmt: skip
+    assert cli.main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "report.md" in printed and (out / "report.html").is_file()
+    # every subject was done already: nothing was estimated again
+    assert stamps == {p.name: p.stat().st_mtime_ns for p in (out / "runs" / "maier2011").iterdir()}
+    assert "gender classification, lda" in (out / "report.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--methods", "nope"], "--methods"),
+        (["--classifiers", "forest"], "--classifiers"),
+    ],
+)
+def test_the_experiment_command_refuses_bad_choices(population, tmp_path, capsys, argv, message):
+    from geomark import cli
+
+    code = cli.main(["experiment", "--scans", str(population), "--out", str(tmp_path / "r"), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and message in err
+    assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())

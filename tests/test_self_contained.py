@@ -12,7 +12,16 @@ TEXT_SUFFIXES = {".py", ".md", ".toml", ".sh", ".cfg", ".txt", ".json", ""}
 
 
 def _repository_text_files():
-    for folder in ("geomark", "tests", "benchmarks", "docs", "scripts", "data_samples", ".ci", "notebooks"):
+    for folder in (
+        "geomark",
+        "tests",
+        "benchmarks",
+        "docs",
+        "scripts",
+        "data_samples",
+        ".ci",
+        "notebooks",
+    ):
         for path in (ROOT / folder).rglob("*"):
             if path.is_file() and path.suffix in TEXT_SUFFIXES and "__pycache__" not in path.parts:
                 yield path
