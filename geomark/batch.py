@@ -11,7 +11,9 @@ into one output folder:
   atomically (temporary file, then rename).
 - ``summary.csv``: one row per scan in input order — status, what the run
   measured (wall seconds, points read and used; empty for a scan skipped by
-  ``resume``), the 13 markers, the 12 features and the flags.
+  ``resume``), the 13 markers, the 12 features and the flags; the same
+  table as ``summary.parquet`` when pyarrow is installed (the dask extra
+  brings it).
 - ``errors.csv``: ``scan, reason`` (one line) for each scan that failed; the
   run goes on past them.
 - ``.geomark-batch.json``: the settings, so that ``resume=True`` refuses to
@@ -730,6 +732,7 @@ class _Tables:
                         f.write(journal.readline())
 
             paths.append(_write_atomic(self.out / f"{name}.csv", write, what=f"{name} table"))
+        _parquet(paths[0])
         return tuple(paths)
 
     def close(self):
@@ -743,6 +746,31 @@ class _Tables:
         journal.seek(0, os.SEEK_END)
         self.offsets[name][stem] = journal.tell()
         journal.write(_csv_line(row))
+
+
+def _parquet(csv_path):
+    """``summary.parquet`` beside ``summary.csv``, the same table, when pyarrow is there."""
+    from .io import _write_atomic
+
+    try:
+        from pyarrow import csv as pa_csv
+        from pyarrow import parquet
+    except ImportError:
+        return None
+    # every flag and name column stays text, even when all its cells are empty
+    text = {name: "string" for name in SUMMARY_COLUMNS if not _numeric_column(name)}
+    options = pa_csv.ConvertOptions(column_types=text, strings_can_be_null=False)
+    table = pa_csv.read_csv(csv_path, convert_options=options)
+    target = csv_path.with_suffix(".parquet")
+    return _write_atomic(target, lambda f: parquet.write_table(table, f), what="summary table")
+
+
+def _numeric_column(name):
+    return (
+        name in ("seconds", "points", "points_used")
+        or name[-2:] in ("_x", "_y", "_z")
+        or (name in FEATURE_NAMES)
+    )
 
 
 def _csv_line(row):

@@ -85,6 +85,20 @@ def test_process_pool_writes_one_result_per_scan_errors_and_a_summary(scans, ref
     assert "seconds" not in json.loads((out / "s00.json").read_text())
 
 
+def test_the_summary_is_also_parquet_with_the_same_cells(reference):
+    from pyarrow import parquet
+
+    out, _ = reference
+    table = parquet.read_table(out / "summary.parquet").to_pylist()
+    rows = _summary(out)
+    assert [r["scan"] for r in table] == [r["scan"] for r in rows]
+    for written, row in zip(table, rows):
+        assert written["flags_left_wrist"] == row["flags_left_wrist"]
+        for column in ("head_z", "left_thigh", "seconds"):
+            expected = float(row[column]) if row[column] else None
+            assert written[column] == (pytest.approx(expected) if expected is not None else None)
+
+
 def test_resume_after_an_interrupted_run_gives_the_same_bytes(scans, reference, tmp_path):
     out = tmp_path / "out"
     first = run_batch([scans / f"{s}.ply" for s in GOOD[3:]], out, workers=2)
@@ -198,7 +212,7 @@ def test_cli_batch_reads_a_manifest_logs_json_lines_and_reports_failures(scans, 
         "max_points": 1_000_000,
     }
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
-        "errors.csv", "s00.c3d", "s00.json", "s00.trc", "summary.csv",
+        "errors.csv", "s00.c3d", "s00.json", "s00.trc", "summary.csv", "summary.parquet",
     ]  # fmt: skip
     again = run_cli("batch", scans / "s00.ply", "--out", out, "--resume", "--quiet", check=True)
     assert again.stdout.startswith("done 0, skipped 1, failed 0 of 1")
