@@ -179,11 +179,8 @@ def plot_error_histograms(errors, *, title="", path=None):
     -------
     matplotlib.figure.Figure
     """
-    from matplotlib.figure import Figure
-
     errors = np.asarray(errors, dtype=np.float64).reshape(-1, len(MARKER_NAMES))
-    fig = Figure(figsize=(14.0, 8.0), layout="constrained")
-    axes = fig.subplots(3, 5).ravel()
+    fig, axes = _marker_grid()
     finite = errors[np.isfinite(errors)]
     top = float(np.percentile(finite, 99)) if finite.size else 1.0
     bins = np.linspace(0.0, max(top, 1.0), 30)
@@ -193,9 +190,21 @@ def plot_error_histograms(errors, *, title="", path=None):
         if column.size:
             ax.axvline(np.mean(column), c="k", lw=1)
         ax.set_title(f"{name.replace('_', ' ')}: mean {np.mean(column):.1f} mm", fontsize=9)
+    return _finish_grid(fig, axes, "3-D error (mm)", title, path)
+
+
+def _marker_grid():
+    """A figure with one small panel per marker (3 × 5, two left empty)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(14.0, 8.0), layout="constrained")
+    return fig, fig.subplots(3, 5).ravel()
+
+
+def _finish_grid(fig, axes, xlabel, title, path):
     for ax in axes[len(MARKER_NAMES) :]:
         ax.axis("off")
-    axes[10].set_xlabel("3-D error (mm)")
+    axes[10].set_xlabel(xlabel)
     fig.suptitle(title)
     if path is not None:
         fig.savefig(path, dpi=90)
@@ -219,27 +228,20 @@ def plot_mahalanobis(distances, *, dims=3, title="", path=None):
     -------
     matplotlib.figure.Figure
     """
-    from matplotlib.figure import Figure
-
     from .stats import sigma_bounds
 
     distances = np.asarray(distances, dtype=np.float64).reshape(-1, len(MARKER_NAMES))
     bounds = sigma_bounds(dims)
-    fig = Figure(figsize=(14.0, 8.0), layout="constrained")
-    axes = fig.subplots(3, 5).ravel()
+    fig, axes = _marker_grid()
     for ax, name, column in zip(axes, MARKER_NAMES, distances.T):
         column = column[np.isfinite(column)]
         ax.hist(column, bins=30, color="tab:orange")
         for k, bound in enumerate(bounds, start=1):
             ax.axvline(bound, c="k", lw=0.8, ls=("-", "--", ":")[k - 1])
         ax.set_title(name.replace("_", " "), fontsize=9)
-    for ax in axes[len(MARKER_NAMES) :]:
-        ax.axis("off")
-    axes[10].set_xlabel("Mahalanobis distance (lines: 1σ, 2σ, 3σ)")
-    fig.suptitle(title)
-    if path is not None:
-        fig.savefig(path, dpi=90)
-    return fig
+    return _finish_grid(
+        fig, axes, "Mahalanobis distance (lines: 1σ, 2σ, 3σ)", title, path
+    )  # fmt: skip
 
 
 #: At most this many scan points are drawn by :func:`show3d` (a browser keeps

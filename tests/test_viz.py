@@ -44,3 +44,18 @@ def test_plot_stages_without_truth_or_path(stages_and_truth):
     assert "truth" not in legend
     pruning_ax = fig.axes[2]
     assert {"kept", "pruned"} <= {t.get_text() for t in pruning_ax.get_legend().get_texts()}
+
+
+def test_report_figures_have_a_panel_per_marker_and_the_sigma_lines(tmp_path):
+    from geomark.stats import sigma_bounds
+    from geomark.viz import plot_error_histograms, plot_mahalanobis
+
+    rng = np.random.default_rng(0)
+    errors = rng.gamma(2.0, 8.0, size=(40, 13))
+    fig = plot_error_histograms(errors, title="t", path=tmp_path / "e.png")
+    shown = [ax for ax in fig.axes if ax.axison]
+    assert len(shown) == 13 and shown[0].get_title().startswith("head: mean")
+    assert (tmp_path / "e.png").read_bytes()[:4] == b"\x89PNG"
+    fig = plot_mahalanobis(rng.chisquare(3, size=(40, 13)) ** 0.5, path=tmp_path / "m.png")
+    lines = sorted(line.get_xdata()[0] for line in fig.axes[0].get_lines())
+    np.testing.assert_allclose(lines, sigma_bounds(3))
