@@ -79,18 +79,12 @@ def marker_errors(estimated, truth):
 def marker_offsets(estimated, truth):
     """Signed error of each marker along the body's axes, in millimetres.
 
-    Parameters
-    ----------
-    estimated, truth : MarkerSet
-        In the same frame; their units may differ.
-
-    Returns
-    -------
-    (13, 3) float
-        ``estimated − truth`` along the CAESAR axes — x the subject's left,
-        y the back, z up — of the estimate's frame (its ``frame["rotation"]``
-        maps the input's axes to them; without one the input is taken to be
-        in the CAESAR frame already). ``nan`` where either marker is missing.
+    ``estimated`` and ``truth`` are as for :func:`marker_errors`. Returns a
+    (13, 3) float array: ``estimated − truth`` along the CAESAR axes — x the
+    subject's left, y the back, z up — of the estimate's frame (its
+    ``frame["rotation"]`` maps the input's axes to them; without one the
+    input is taken to be in the CAESAR frame already); ``nan`` where either
+    marker is missing.
 
     Examples
     --------

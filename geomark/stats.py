@@ -204,15 +204,8 @@ def henze_zirkler(x, *, alpha=0.05):
     sample with the normal one, weighted by a Gaussian of smoothing β (the
     optimal choice of Henze & Zirkler, 1990); its p-value comes from the
     log-normal with the statistic's mean and variance under normality.
-
-    Parameters
-    ----------
-    x : (n, p) float
-    alpha : float
-
-    Returns
-    -------
-    NormalityTest
+    ``x`` is an (n, p) sample, n ≥ 3; ``alpha`` and the result as for
+    :func:`royston`.
     """
     x = _sample(x, min_rows=3)
     n, p = x.shape

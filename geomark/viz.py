@@ -221,8 +221,8 @@ def plot_mahalanobis(distances, *, dims=3, title="", path=None):
         over subjects; nan where a marker's runs had no covariance.
     dims : int
         Dimension of the distribution the distances were measured in.
-    title : str
-    path : str or os.PathLike, optional
+    title, path
+        As for :func:`plot_error_histograms`.
 
     Returns
     -------
