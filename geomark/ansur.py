@@ -30,7 +30,7 @@ height             ``stature``
 ANSUR II measures bilateral dimensions on one side only, so the left and the
 right feature of a pair are both that one value. With exactly equal columns
 LDA is the same as on the 8 distinct features, which is what
-:func:`lda_accuracy` fits (no collinear-variable warning, same accuracy).
+:func:`geomark.classify.lda_accuracy` fits (no collinear-variable warning, same accuracy).
 """
 
 from __future__ import annotations
@@ -160,47 +160,6 @@ def load_ansur(directory=None):
         age=columns["Age"],
         columns=columns,
     )
-
-
-def lda_accuracy(features, male, *, cv=10, rng=0):
-    """Gender classification accuracy of LDA on 12-feature rows.
-
-    Parameters
-    ----------
-    features : (n, 12) float
-    male : (n,) bool
-    cv : int or None
-        Folds of stratified cross-validation; ``None`` for resubstitution
-        (train and test on all rows, which the thesis also reports).
-    rng : int or numpy.random.Generator
-        Shuffles the folds.
-
-    Returns
-    -------
-    float
-        Fraction correct.
-
-    Notes
-    -----
-    Columns that are exact copies of an earlier one (the ANSUR protocol's
-    left = right) are dropped first: LDA's decision is the same and no
-    collinearity warning is raised.
-    """
-    from .classify import cross_validated
-
-    features = np.asarray(features, dtype=np.float64)
-    male = np.asarray(male, dtype=bool)
-    if features.ndim != 2 or len(features) != len(male):
-        raise InputError(
-            f"expected (n, k) features and n labels, got {features.shape} and {male.shape}"
-        )
-    keep = [
-        j
-        for j in range(features.shape[1])
-        if not any(np.array_equal(features[:, j], features[:, i]) for i in range(j))
-    ]
-    result = cross_validated(features[:, keep], male, cv=cv or 10, rng=rng)
-    return result["resubstitution" if cv is None else "kfold"]
 
 
 def _read_table(directory, name):

@@ -200,6 +200,45 @@ def thesis_cases(truth, estimates, male, *, means=None, sites=None, classifier="
     return rows
 
 
+def lda_accuracy(features, male, *, cv=10, rng=0):
+    """Gender classification accuracy of LDA on 12-feature rows.
+
+    Parameters
+    ----------
+    features : (n, 12) float
+    male : (n,) bool
+    cv : int or None
+        Folds of stratified cross-validation; ``None`` for resubstitution
+        (train and test on all rows, which the thesis also reports).
+    rng : int or numpy.random.Generator
+        Shuffles the folds.
+
+    Returns
+    -------
+    float
+        Fraction correct.
+
+    Notes
+    -----
+    Columns that are exact copies of an earlier one (the ANSUR protocol's
+    left = right) are dropped first: LDA's decision is the same and no
+    collinearity warning is raised.
+    """
+    features = np.asarray(features, dtype=np.float64)
+    male = np.asarray(male, dtype=bool)
+    if features.ndim != 2 or len(features) != len(male):
+        raise InputError(
+            f"expected (n, k) features and n labels, got {features.shape} and {male.shape}"
+        )
+    keep = [
+        j
+        for j in range(features.shape[1])
+        if not any(np.array_equal(features[:, j], features[:, i]) for i in range(j))
+    ]
+    result = cross_validated(features[:, keep], male, cv=cv or 10, rng=rng)
+    return result["resubstitution" if cv is None else "kfold"]
+
+
 def ansur_ceiling(*, classifier="lda", cv=10, rng=0, ansur=None):
     """The same protocol on real people: the 12 features measured in ANSUR II.
 

@@ -16,7 +16,8 @@ Ten subjects scanned by the whole-body scanner (about 4 s each)::
     paths = synth.generate_population(10, "out", seed=0)
 """
 
-from ..ansur import lda_accuracy, load_ansur
+from ..ansur import load_ansur
+from ..classify import lda_accuracy
 from .body import Pose, make_body, sample_pose
 from .generate import (
     Subject,
