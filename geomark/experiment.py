@@ -209,12 +209,7 @@ def summarise(subjects, results, *, cv=10, classifiers=("lda",), rng=0):
         table = error_table(estimates, truths, groups=groups)
         by_gender = error_table(estimates, truths, groups=genders)
         spread = np.median(
-            [
-                np.sqrt(((r["runs"] - r["runs"].mean(axis=0)) ** 2).sum(axis=2).mean(axis=0))
-                * mm_per_unit(r["units"])
-                for _, r in ok
-            ],
-            axis=0,
+            [_monte_carlo(r).spread * mm_per_unit(r["units"]) for _, r in ok], axis=0
         )
         entry = {
             "normality": _normality([r["runs"] for _, r in ok]),
@@ -508,31 +503,23 @@ def write_report(subjects, results, summary, out_dir):
 
 def _mahalanobis(subjects, records):
     """(runs, 13) Mahalanobis distances of every run to its mean and to truth, pooled."""
-    from .stats import mahalanobis
-    from .units import mm_per_unit
-
-    to_mean, to_truth = [], []
-    for subject, record in zip(subjects, records):
-        if "error" in record or len(record["runs"]) < 4:
-            continue
-        runs = record["runs"]
-        mean = runs.mean(axis=0)
-        truth = subject.truth.to_array() * mm_per_unit(subject.truth.units)
-        truth = truth / mm_per_unit(record["units"])
-        a, b = np.full(runs.shape[:2], np.nan), np.full(runs.shape[:2], np.nan)
-        for m in range(len(MARKER_NAMES)):
-            cov = np.cov(runs[:, m].T)
-            try:
-                a[:, m] = mahalanobis(runs[:, m], mean[m], cov)
-                b[:, m] = mahalanobis(runs[:, m], truth[m], cov)
-            except InputError:
-                continue  # runs that do not spread in 3-D have no such distance
-        to_mean.append(a)
-        to_truth.append(b)
-    if not to_mean:
+    pairs = [
+        (mc.mahalanobis_to_mean(), mc.mahalanobis_to(subject.truth))
+        for subject, record in zip(subjects, records)
+        if "error" not in record and len(record["runs"]) >= 4
+        for mc in [_monte_carlo(record)]
+    ]
+    if not pairs:
         empty = np.full((0, len(MARKER_NAMES)), np.nan)
         return empty, empty
-    return np.concatenate(to_mean), np.concatenate(to_truth)
+    return tuple(np.concatenate(side) for side in zip(*pairs))
+
+
+def _monte_carlo(record):
+    """The MonteCarlo of a stored result."""
+    from .montecarlo import MonteCarlo
+
+    return MonteCarlo(record["runs"], record["units"], record["source"], np.array([]))
 
 
 def _percent(value):

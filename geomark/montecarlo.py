@@ -72,16 +72,10 @@ class MonteCarlo:
     def mahalanobis_to_mean(self):
         """(r, 13) float : each run's Mahalanobis distance to its marker's mean (thesis Fig. 56).
 
-        Raises
-        ------
-        InputError
-            A marker whose runs do not spread in every direction.
+        ``nan`` for a marker whose runs do not spread in every direction
+        (it has no Mahalanobis distance).
         """
-        mean, cov = self.mean, self.covariance
-        return np.stack(
-            [mahalanobis(self.runs[:, m], mean[m], cov[m]) for m in range(len(MARKER_NAMES))],
-            axis=1,
-        )
+        return self._mahalanobis(self.mean)
 
     def mahalanobis_to(self, truth):
         """(r, 13) float : each run's Mahalanobis distance to the truth marker (thesis Fig. 57).
@@ -93,12 +87,19 @@ class MonteCarlo:
         """
         from .units import mm_per_unit
 
-        target = truth.to_array() * mm_per_unit(truth.units) / mm_per_unit(self.units)
-        cov = self.covariance
-        return np.stack(
-            [mahalanobis(self.runs[:, m], target[m], cov[m]) for m in range(len(MARKER_NAMES))],
-            axis=1,
+        return self._mahalanobis(
+            truth.to_array() * mm_per_unit(truth.units) / mm_per_unit(self.units)
         )
+
+    def _mahalanobis(self, targets):
+        cov = self.covariance
+        distances = np.full(self.runs.shape[:2], np.nan)
+        for m in range(len(MARKER_NAMES)):
+            try:
+                distances[:, m] = mahalanobis(self.runs[:, m], targets[m], cov[m])
+            except InputError:
+                continue  # runs that do not spread in 3-D
+        return distances
 
 
 def monte_carlo(scan, *, runs=10, rng=None, source="auto", n_jobs=1, method="maier2011", **params):
