@@ -15,16 +15,15 @@ soon as it is done, so a run that is stopped resumes where it was.
 
 from __future__ import annotations
 
-import concurrent.futures
 import csv
 import dataclasses
 import hashlib
 import json
-import multiprocessing
 from pathlib import Path
 
 import numpy as np
 
+from ._parallel import map_in_processes
 from .errors import GeomarkError, InputError
 from .markers import MARKER_NAMES, MarkerSet, to_jsonable
 
@@ -151,22 +150,7 @@ def run_experiment(subjects, out_dir, *, methods=("maier2011",), runs=10, n_jobs
             path = out_dir / "runs" / method / f"{subject.name}.json"
             if not _valid_result(path, runs):
                 jobs.append((str(subject.scan), method, int(runs), str(path)))
-    total, done = len(jobs), 0
-    if n_jobs == 1 or len(jobs) < 2:
-        for job in jobs:
-            _one(job)
-            done += 1
-            if progress:
-                progress(done, total)
-    else:
-        context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(int(n_jobs), mp_context=context) as pool:
-            futures = [pool.submit(_one, job) for job in jobs]
-            for future in concurrent.futures.as_completed(futures):
-                future.result()  # a worker's failure is the caller's, not lost
-                done += 1
-                if progress:
-                    progress(done, total)
+    map_in_processes(_one, [(job,) for job in jobs], n_jobs, on_done=progress)
     return {
         method: [_load(out_dir / "runs" / method / f"{subject.name}.json") for subject in subjects]
         for method in methods

@@ -13,12 +13,11 @@ result says which of the two it was.
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
-import multiprocessing
 
 import numpy as np
 
+from ._parallel import map_in_processes
 from ._validation import check_rng
 from .errors import InputError
 from .markers import MARKER_NAMES, MarkerSet
@@ -153,21 +152,10 @@ def monte_carlo(scan, *, runs=10, rng=None, source="auto", n_jobs=1, method="mai
         tasks = [(seed, None) for seed in seeds[len(done) :]]
     else:
         tasks = [(seeds[0], resample) for resample in resample_seeds]
-    results = done + _map(job, tasks, n_jobs)
+    results = done + map_in_processes(_run, [(job, *task) for task in tasks], n_jobs)
     markers = np.stack([result[0] for result in results])
     used = seeds if source == "seeds" else np.full(len(results), seeds[0])
     return MonteCarlo(markers, results[0][1], source, used)
-
-
-def _map(job, tasks, n_jobs):
-    """The runs of ``tasks`` in order, in ``n_jobs`` spawned processes when above 1."""
-    if n_jobs == 1 or len(tasks) < 2:
-        return [_run(job, seed, resample) for seed, resample in tasks]
-    context = multiprocessing.get_context("spawn")
-    workers = min(int(n_jobs), len(tasks))
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
-        futures = [pool.submit(_run, job, seed, resample) for seed, resample in tasks]
-        return [future.result() for future in futures]
 
 
 def _run(job, seed, resample):
