@@ -51,7 +51,7 @@ import numpy as np
 from sklearn.base import clone
 
 from ._validation import check_points, check_rng
-from .cluster.som import SOM1D
+from .cluster import SOM1D, Forel, KMeansSegmenter, LitinskiiRomanov, LLESegmenter
 from .errors import InputError, NotAHumanScanError
 from .label import Labelling, as_rules, label_markers
 from .label.params import check_number
@@ -74,7 +74,7 @@ PART_NAMES = ("head", "left_arm", "right_arm", "left_leg", "right_leg")
 #: Segmenters that read their seed with :func:`geomark._validation.check_rng`
 #: and so take the run's numpy Generator itself; any other is given a legacy
 #: RandomState drawing from the same stream (what scikit-learn accepts).
-GENERATOR_SEGMENTERS = (SOM1D,)
+GENERATOR_SEGMENTERS = (SOM1D, KMeansSegmenter, LLESegmenter, Forel, LitinskiiRomanov)
 
 
 @dataclasses.dataclass(frozen=True)
