@@ -1,16 +1,28 @@
-"""Benchmark: maier2011 marker estimation end to end on one 250 k-point scan.
+"""Benchmark: maier2011 marker estimation end to end, stage by stage, against a baseline.
 
-Issue 4 target: median <= 0.5 s on one core of this machine, peak memory
-<= 1 GB. The scan is data_samples/subject_002.ply (248,614 points) when present,
-else the procedural body (geomark.synth.procedural) sampled at 250 k points; the
-defaults and the exact alpha hull are timed side by side. Prints
-min/median/max wall time over the repeats, the median of every stage, and the
-peak memory: traced Python/numpy allocations of one extra run (tracemalloc)
-and the process' maximum resident set size.
+Target: median <= 0.35 s per 250 k-point scan on one core of this machine,
+peak memory <= 1 GB. The scans are the six shipped samples
+(data_samples/*.ply, 172-261 k points; subject_002 stands on its platform),
+each estimated ``--repeats`` times with seeds 0, 1, ... Prints, for each scan,
+the median wall time; over all runs, the median end to end and of every
+stage (:attr:`geomark.pipeline.Stages.seconds`), in wall time and in CPU
+time (less disturbed by other processes on a shared machine); and the peak
+memory (traced Python/numpy allocations of one extra run, and the process'
+maximum resident set size).
 
-Run: ``.venv/bin/python benchmarks/bench_estimate.py [--quick] [--points N]
-[--repeats R] [--scan FILE]``. Pin to one core with ``taskset -c 0`` (the
-numbers below the table say whether BLAS threads were limited).
+``--baseline DIR`` times another checkout of geomark side by side, in this
+one process and run by run alternately (baseline, current, current,
+baseline, ...), and prints the ratio of the medians and the largest marker
+difference between the two. Make the checkout with
+``git worktree add /tmp/base_speed <commit>`` and remove it with
+``git worktree remove /tmp/base_speed`` afterwards.
+
+Run on one core, BLAS threads limited (set below before numpy loads, unless
+already set)::
+
+    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \\
+        taskset -c 0 .venv/bin/python benchmarks/bench_estimate.py \\
+        [--baseline /tmp/base_speed] [--repeats R] [--quick] [--scan FILE ...]
 """
 
 from __future__ import annotations
@@ -22,93 +34,136 @@ import os
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+import importlib  # noqa: E402
+import importlib.util  # noqa: E402
 import resource  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from geomark.estimate import estimate_markers  # noqa: E402
-from geomark.synth.procedural import make_body  # noqa: E402
+import geomark  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = sorted((ROOT / "data_samples").glob("*.ply"))
+TARGET = 0.35
 
 
-#: The default scan: the shipped sample closest to 250 k points (248,614 points,
-#: standing on a platform in view, so preprocessing does its full work).
-DEFAULT_SCAN = ROOT / "data_samples" / "subject_002.ply"
+def load_baseline(root):
+    """The geomark package of another checkout, imported as ``geomark_baseline``.
 
-#: What is timed side by side, interleaved run by run: the estimator's
-#: defaults (hull decimated at alpha / 10) and the exact alpha hull.
-CONFIGS = {"default": {}, "exact hull": {"hull_decimate": None}}
+    geomark imports its own modules relatively, so a second copy loads beside
+    the current one under another name.
+    """
+    init = Path(root) / "geomark" / "__init__.py"
+    if not init.exists():
+        raise SystemExit(f"bench_estimate: error: no geomark package in {root}")
+    spec = importlib.util.spec_from_file_location(
+        "geomark_baseline", init, submodule_search_locations=[str(init.parent)]
+    )
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["geomark_baseline"] = module
+    spec.loader.exec_module(module)
+    for name in ("estimate", "io"):
+        importlib.import_module(f"geomark_baseline.{name}")
+    return module
 
 
-def load_scan(path, n_points):
-    """The scan to time: a given file, the default sample, or the test body."""
-    from geomark.io import read_scan
-
-    if path is None and DEFAULT_SCAN.exists():
-        path = DEFAULT_SCAN
-    if path is not None:
-        scan = read_scan(path)
-        return scan, f"{path} ({len(scan):,} points)"
-    body = make_body(n_points, rng=0)
-    return body.points, f"procedural body, {len(body.points):,} points"
+def timed_run(package, scan, seed):
+    """(wall s, CPU s, stage seconds, (13, 3) markers) of one estimate."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    markers, stages = package.estimate.estimate_markers(scan, rng=seed, return_stages=True)
+    return (
+        time.perf_counter() - wall,
+        time.process_time() - cpu,
+        stages.seconds,
+        markers.to_array(),
+    )
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="3 repeats instead of 11")
-    parser.add_argument("--points", type=int, default=250_000)
-    parser.add_argument("--repeats", type=int, default=None)
-    parser.add_argument("--scan", default=None, help="a scan file instead of the default")
+    parser.add_argument("--baseline", default=None, help="a checkout of geomark to compare with")
+    parser.add_argument("--repeats", type=int, default=None, help="runs per scan (default 5)")
+    parser.add_argument("--quick", action="store_true", help="2 runs per scan")
+    parser.add_argument("--scan", nargs="*", default=None, help="scan files instead of the samples")
     args = parser.parse_args(argv)
-    repeats = args.repeats or (3 if args.quick else 11)
+    repeats = args.repeats or (2 if args.quick else 5)
+    paths = [Path(p) for p in args.scan] if args.scan else SAMPLES
+    importlib.import_module("geomark.estimate")
+    importlib.import_module("geomark.io")
+    versions = {"current": geomark}
+    if args.baseline:
+        versions = {"baseline": load_baseline(args.baseline), **versions}
+    # each version reads its own Scan (its estimate checks the class)
+    scans = {name: [pkg.io.read_scan(p) for p in paths] for name, pkg in versions.items()}
+    print(f"scans: {', '.join(f'{p.name} ({len(s):,})' for p, s in zip(paths, scans['current']))}")
+    for name, pkg in versions.items():  # warm-up: imports, caches
+        pkg.estimate.estimate_markers(scans[name][0], rng=0)
 
-    scan, label = load_scan(args.scan, args.points)
-    print(f"scan: {label}")
-    estimate_markers(scan, rng=0)  # warm-up: imports, caches
-    totals = {name: [] for name in CONFIGS}
-    stages = {name: [] for name in CONFIGS}
-    for run in range(repeats):
-        for name, params in CONFIGS.items():
-            start = time.perf_counter()
-            _, st = estimate_markers(scan, rng=run, return_stages=True, **params)
-            totals[name].append(time.perf_counter() - start)
-            stages[name].append(st.seconds)
+    runs = {name: [] for name in versions}  # (scan index, wall, cpu, stages)
+    worst = 0.0
+    order = list(versions)
+    for seed in range(repeats):
+        for index in range(len(paths)):
+            result = {}
+            for name in order:
+                *timing, markers = timed_run(versions[name], scans[name][index], seed)
+                runs[name].append((index, *timing))
+                result[name] = markers
+            if len(result) == 2:
+                worst = max(worst, float(np.nanmax(np.abs(result["baseline"] - result["current"]))))
+            order.reverse()  # alternate who goes first
 
-    for name in CONFIGS:
-        t = totals[name]
-        print(
-            f"{name:<10s} end to end over {repeats} runs: min {min(t):.3f} s, "
-            f"median {statistics.median(t):.3f} s, max {max(t):.3f} s (target median <= 0.5 s)"
+    medians = {}
+    for name in versions:
+        walls = [r[1] for r in runs[name]]
+        cpus = [r[2] for r in runs[name]]
+        medians[name] = (statistics.median(walls), statistics.median(cpus))
+        per_scan = ", ".join(
+            f"{p.stem} {statistics.median(r[1] for r in runs[name] if r[0] == i):.3f}"
+            for i, p in enumerate(paths)
         )
         print(
-            "    "
+            f"{name:<8s} {len(walls)} runs: wall median {medians[name][0]:.3f} s "
+            f"(min {min(walls):.3f}, max {max(walls):.3f}); CPU median {medians[name][1]:.3f} s "
+            f"(target median <= {TARGET} s)"
+        )
+        print(f"    per scan, wall median s: {per_scan}")
+        stages = runs[name][0][3]
+        print(
+            "    per stage, wall median s: "
             + ", ".join(
-                f"{stage} {statistics.median(s[stage] for s in stages[name]):.3f}"
-                for stage in stages[name][0]
+                f"{stage} {statistics.median(r[3][stage] for r in runs[name]):.3f}"
+                for stage in stages
             )
         )
-    ratio = statistics.median(totals["exact hull"]) / statistics.median(totals["default"])
-    print(f"exact hull / default, median: {ratio:.2f}x")
+    if args.baseline:
+        wall_ratio = medians["baseline"][0] / medians["current"][0]
+        cpu_ratio = medians["baseline"][1] / medians["current"][1]
+        print(
+            f"baseline / current, median: wall {wall_ratio:.2f}x, CPU {cpu_ratio:.2f}x; "
+            f"largest marker difference {worst:.3g} (input units)"
+        )
 
     tracemalloc.start()
-    estimate_markers(scan, rng=0)
+    geomark.estimate.estimate_markers(scans["current"][0], rng=0)
     _, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     max_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
     print(
-        f"peak memory: traced {traced_peak / 2**20:.0f} MiB, "
-        f"max RSS {max_rss / 2**20:.0f} MiB (target <= 1024 MiB)"
+        f"peak memory (current): traced {traced_peak / 2**20:.0f} MiB, max RSS of this "
+        f"process {max_rss / 2**20:.0f} MiB (target <= 1024 MiB)"
     )
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else "?"
     print(
-        f"cores available to this process: {affinity}; "
-        f"OMP/OPENBLAS threads: {os.environ['OMP_NUM_THREADS']}/"
-        f"{os.environ['OPENBLAS_NUM_THREADS']}; numpy {np.__version__}"
+        f"cores available to this process: {affinity}; OMP/OPENBLAS/MKL threads: "
+        f"{os.environ['OMP_NUM_THREADS']}/{os.environ['OPENBLAS_NUM_THREADS']}/"
+        f"{os.environ['MKL_NUM_THREADS']}; load average {os.getloadavg()[0]:.1f}; "
+        f"numpy {np.__version__}"
     )
 
 

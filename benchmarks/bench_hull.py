@@ -86,8 +86,8 @@ def main(argv=None):
         lambda: alpha_hull(points, alpha=args.alpha, triangulation="qhull"), repeats
     )
     ref_times, ref = timed(lambda: alpha_hull_reference(points, alpha=args.alpha), ref_repeats)
-    print(summary("geomark alpha_hull", fast_times))
-    print(summary("alpha_hull qhull", qhull_times))
+    print(summary("geomark alpha_hull (GEOS)", fast_times))
+    print(summary("alpha_hull Qhull", qhull_times))
     print(summary("alphashape.alphashape", ref_times))
     speedup = statistics.median(ref_times) / statistics.median(fast_times)
     area_diff = abs(fast.area - ref.area) / ref.area
@@ -100,8 +100,9 @@ def main(argv=None):
     print(f"symmetric difference / area   {sym_diff:.3%}   (target <= 1 %)")
     qhull_speedup = statistics.median(ref_times) / statistics.median(qhull_times)
     print(
-        f"qhull variant: speed-up {qhull_speedup:.1f} x, symmetric difference "
-        f"{qhull.symmetric_difference(ref).area / ref.area:.3%}"
+        f"Qhull variant: speed-up {qhull_speedup:.1f} x, symmetric difference "
+        f"{qhull.symmetric_difference(ref).area / ref.area:.3%}, same polygon as GEOS': "
+        f"{qhull.normalize().equals_exact(fast.normalize(), tolerance=0)}"
     )
     print(
         f"parts: geomark {len(getattr(fast, 'geoms', [fast]))}, holes "

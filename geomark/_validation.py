@@ -22,8 +22,9 @@ def check_points(points, *, dim=3, min_points=1, name="points", error=InputError
         raise error(f"expected {name} as an (n, {dim}) array, got shape {points.shape}")
     if len(points) < min_points:
         raise error(f"expected at least {min_points} {name}, got {len(points)}")
-    bad = ~np.isfinite(points).all(axis=1)
-    if bad.any():
+    # one pass over the whole array (rows are counted only when it fails)
+    if not np.isfinite(points).all():
+        bad = ~np.isfinite(points).all(axis=1)
         raise error(
             f"expected finite {name}, got {int(bad.sum())} of {len(points)} rows with NaN or inf"
         )

@@ -276,15 +276,13 @@ def marker_depths(markers2d, points, *, radius=0.01, min_points=10, fractions=0.
     """
     markers2d = np.asarray(markers2d, dtype=np.float64).reshape(-1, 2)
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    order = np.argsort(points[:, 0], kind="stable")
-    heights = points[order, 0]
+    band_of = _height_bands(points[:, 0], radius)
     fractions = np.broadcast_to(np.asarray(fractions, dtype=np.float64), (len(markers2d),))
     depth = np.zeros(len(markers2d))
     fallback = np.zeros(len(markers2d), dtype=bool)
     for i, (height, lateral) in enumerate(markers2d):
         for r in (radius, 2 * radius, 4 * radius):
-            lo, hi = np.searchsorted(heights, [height - r, height + r])
-            band = order[lo:hi]
+            band = band_of(height - r, height + r)
             near = band[np.hypot(points[band, 0] - height, points[band, 1] - lateral) < r]
             if len(near) >= min_points:
                 break
@@ -362,3 +360,31 @@ def lift_markers(markers2d, points, frame, hull, *, radius=0.01):
         for name, out, fell in zip(MARKER_NAMES, outside, fallback)
     }
     return from_normalised(markers2d, frame, depth=depth), flags
+
+
+def _height_bands(heights, radius):
+    """``band(low, high)``: the indices of the ``heights`` in [low, high), in any order.
+
+    The heights are bucketed (each bucket at least ``radius`` tall, at most
+    4,096 of them) and put in bucket order by a stable radix sort of 16-bit
+    keys, a fraction of the cost of sorting the heights; a band is then read
+    from the few buckets it spans and filtered exactly.
+    """
+    if not len(heights):
+        return lambda low, high: np.zeros(0, dtype=np.intp)
+    lowest = heights.min()
+    width = max(float(radius), np.ptp(heights) / 4096.0, np.finfo(float).tiny)
+    buckets = np.floor((heights - lowest) / width).astype(np.uint16)
+    order = np.argsort(buckets, kind="stable")
+    starts = np.searchsorted(buckets[order], np.arange(int(buckets.max()) + 2))
+    end = len(starts) - 1
+
+    def band(low, high):
+        if not low <= high:  # NaN: a marker not found is near no point
+            return np.zeros(0, dtype=np.intp)
+        first, last = np.clip((np.array([low, high]) - lowest) / width, -1.0, end).astype(int)
+        # a bucket more on each side, as the rounded quotient may be one off
+        candidates = order[starts[max(first - 1, 0)] : starts[min(last + 2, end)]]
+        return candidates[(heights[candidates] >= low) & (heights[candidates] < high)]
+
+    return band

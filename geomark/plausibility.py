@@ -68,7 +68,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import InputError
-from .markers import MARKER_NAMES
+from .markers import MARKER_NAMES, _height_bands
 
 #: ANSUR II measures (expressions of its columns, mm) behind each range.
 ANSUR_MEASURES = {
@@ -550,8 +550,8 @@ class _Body:
             points = np.asarray(points, dtype=np.float64)
             if points.ndim != 2 or points.shape[1] != 3:
                 raise InputError(f"expected (n, 3) body points, got shape {points.shape}")
-            order = np.argsort(points[:, 2], kind="stable")
-            points = points[order]
+            # slices by height without sorting every point
+            self._band = _height_bands(points[:, 2], SLICE_HALF)
         self.points = points
         # Two midlines, as a lean or a tilted head moves the upper body
         # sideways over the pelvis: the median of the head and the arms'
@@ -657,8 +657,7 @@ class _Body:
 
     def slice(self, z):
         """The points within :data:`SLICE_HALF` of height z."""
-        lo, hi = np.searchsorted(self.points[:, 2], [z - SLICE_HALF, z + SLICE_HALF])
-        return self.points[lo:hi]
+        return self.points[self._band(z - SLICE_HALF, z + SLICE_HALF)]
 
     def sections(self, z, *, near_y=None):
         """(k, 2) lateral extents of the body's sections at height z (gaps > SECTION_GAP),

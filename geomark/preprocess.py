@@ -16,6 +16,8 @@ Open3D's in the tests and timed beside them by
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import math
 
 import numpy as np
 from scipy import ndimage
@@ -48,6 +50,11 @@ SECOND_BODY_MM = 300.0
 
 #: A plane holding this share of the points is a floor (see :func:`crop_large_floor`).
 FLOOR_SHARE = 0.2
+
+#: Voxel grids of up to this many cells are counted in a dense table (8 bytes
+#: a cell, 32 MiB at most) rather than by sorting the points: a body on its
+#: platform spans ~1.5 million 10-mm cells.
+DENSE_CELLS = 1 << 22
 
 #: Floor kept around the body's foot print, mm: a platform-sized patch.
 FLOOR_KEEP_RADIUS_MM = 500.0
@@ -204,7 +211,7 @@ def prepare_scan(
     points, floor_removed = crop_large_floor(points, units=units or declared)
     units = check_units(units or declared or detect_units(points))
     scale = UNIT_SCALE[units]
-    mm = points * scale
+    mm = points * scale if scale != 1.0 else points
     check_body_shape(mm)
     removed = {"floor": floor_removed} if floor_removed else {}
     keep = np.ones(len(mm), dtype=bool)
@@ -435,7 +442,7 @@ def voxel_downsample_mask(points, voxel_size):
     ``benchmarks/bench_preprocess.py`` times both (on 250 k points, faster at
     5 mm, slower at 10 mm).
     """
-    keys = _voxel_keys(np.asarray(points, dtype=np.float64), float(voxel_size))
+    keys, _ = _voxel_keys(np.asarray(points, dtype=np.float64), float(voxel_size))
     _, first = np.unique(keys, return_index=True)
     keep = np.zeros(len(keys), dtype=bool)
     keep[first] = True
@@ -458,19 +465,15 @@ def density_outlier_mask(points, *, cell=None, min_neighbours=4):
     points = np.asarray(points, dtype=np.float64)
     if cell is None:
         cell = float(np.clip(3.0 * point_spacing(points), 10.0, 40.0))
-    points = np.asarray(points, dtype=np.float64)
-    cells = np.floor((points - points.min(axis=0)) / cell).astype(np.int64) + 1
-    dims = cells.max(axis=0) + 2
+    cells = _compact_cells(np.floor((points - _column_min(points)) / cell)) + 1
+    dims = _column_max(cells) + 2
     keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
-    occupied, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    cell_xyz = np.stack(np.unravel_index(occupied, tuple(dims)), axis=1)
+    occupied, count_at, per_point = _cell_counts(keys, math.prod(dims.tolist()))
     total = np.zeros(len(occupied), dtype=np.int64)
-    for offset in np.stack(np.meshgrid(*[[-1, 0, 1]] * 3, indexing="ij"), -1).reshape(-1, 3):
-        neighbour = np.ravel_multi_index((cell_xyz + offset).T, tuple(dims))
-        at = np.searchsorted(occupied, neighbour)
-        at = np.minimum(at, len(occupied) - 1)
-        total += np.where(occupied[at] == neighbour, counts[at], 0)
-    return total[inverse] - 1 >= min_neighbours
+    # the padding keeps every neighbour's key in the grid: a key offset is a cell offset
+    for dx, dy, dz in itertools.product((-1, 0, 1), repeat=3):
+        total += count_at(occupied + (dx * dims[1] + dy) * dims[2] + dz)
+    return per_point(total) - 1 >= min_neighbours
 
 
 def point_spacing(points, *, cell=20.0):
@@ -479,8 +482,8 @@ def point_spacing(points, *, cell=20.0):
     A surface crossing a ``cell``-mm voxel holds about (cell / spacing)²
     points, so the mean count per occupied voxel gives the spacing.
     """
-    keys = _voxel_keys(np.asarray(points, dtype=np.float64), cell)
-    per_cell = len(keys) / len(np.unique(keys))
+    keys, n_cells = _voxel_keys(np.asarray(points, dtype=np.float64), cell)
+    per_cell = len(keys) / len(_cell_counts(keys, n_cells)[0])
     return cell / np.sqrt(per_cell)
 
 
@@ -555,8 +558,9 @@ def find_back(points_mm, up, floor):
     other one, and its sign comes from the feet: they reach forward from the
     ankles, so the soles' centroid is in front of the shanks'.
     """
-    heights = points_mm @ up - floor
-    flat = points_mm - np.outer(points_mm @ up, up)
+    along = points_mm @ up
+    heights = along - floor
+    flat = points_mm - np.outer(along, up)
     flat = flat - flat.mean(axis=0)
     cov = np.cov(flat.T)
     evals, evecs = np.linalg.eigh(cov)
@@ -584,9 +588,69 @@ def _scan_points_and_units(scan):
 
 
 def _voxel_keys(points, size):
-    cells = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
-    dims = cells.max(axis=0) + 1
-    return (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    """(n,) int voxel of each point, and the number of voxels of the bounding box."""
+    cells = _compact_cells(np.floor((points - _column_min(points)) / size))
+    dims = _column_max(cells) + 1
+    return (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2], math.prod(dims.tolist())
+
+
+def _compact_cells(cells):
+    """(n, 3) int64 cell indices from float ones, with empty stretches shortened.
+
+    A stray return far from the body (1e9 mm away) would make the bounding
+    box's cell count overflow int64 keys. Cells are only ever compared with
+    their neighbours (offsets of -1, 0, +1), so any run of empty cells along
+    an axis longer than two can be cut to two without changing which cells
+    neighbour which; that is done when the box is too large to key.
+    """
+    if float(np.prod(cells.max(axis=0) + 3.0)) < 2.0**62:
+        return cells.astype(np.int64)
+    columns = []
+    for column in cells.T:
+        values, index = np.unique(column, return_inverse=True)
+        steps = np.minimum(np.diff(values), 2.0)
+        columns.append(np.concatenate([[0.0], np.cumsum(steps)]).astype(np.int64)[index])
+    return np.column_stack(columns)
+
+
+def _cell_counts(keys, n_cells):
+    """The occupied cells of ``keys`` in [0, n_cells) and two ways to read them.
+
+    Returns ``(occupied, count_at, per_point)``: the sorted keys of the occupied
+    cells; ``count_at(cell_keys)``, the points in each given cell (0 when
+    empty); and ``per_point(values)``, each point's value of its occupied
+    cell. On a body's grid a dense table of the cells does this in a pass
+    over the points; a grid made huge by a far stray point falls back to
+    sorting them.
+    """
+    if n_cells <= DENSE_CELLS:
+        counts = np.bincount(keys, minlength=n_cells)
+        occupied = np.flatnonzero(counts)
+
+        def per_point(values):
+            table = np.zeros(n_cells, dtype=np.asarray(values).dtype)
+            table[occupied] = values
+            return table[keys]
+
+        return occupied, counts.__getitem__, per_point
+    occupied, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+
+    def count_at(cell_keys):
+        at = np.minimum(np.searchsorted(occupied, cell_keys), len(occupied) - 1)
+        return np.where(occupied[at] == cell_keys, counts[at], 0)
+
+    return occupied, count_at, lambda values: np.asarray(values)[inverse]
+
+
+def _column_min(points):
+    """Least value of each column: per column, as numpy reduces a column many
+    times faster than the rows of an (n, 3) array (the same exact minima)."""
+    return np.array([points[:, k].min() for k in range(points.shape[1])])
+
+
+def _column_max(points):
+    """Greatest value of each column (see :func:`_column_min`)."""
+    return np.array([points[:, k].max() for k in range(points.shape[1])])
 
 
 def _every_kth(points, target=20_000):
@@ -653,7 +717,9 @@ def _find_platform(points_mm, heights, up, low, *, rng):
             top_normal = normal
         else:
             tops.append(float(np.percentile(heights[inliers], 99.0)))
-        remaining = np.setdiff1d(remaining, inliers, assume_unique=True)
+        taken = np.zeros(len(points_mm), dtype=bool)
+        taken[inliers] = True
+        remaining = remaining[~taken[remaining]]
     if not tops:
         return None
     return top_normal, max(tops)
@@ -680,7 +746,9 @@ def ransac_plane(points, *, threshold, n_iter=300, rng=None):
     # candidates are scored on a sample: 4,000 points rank planes as well as
     # 40,000 do (the winner's inliers are then taken from every point)
     sample = points[rng.choice(len(points), size=min(len(points), 4000), replace=False)]
-    counts = (np.abs(sample @ normals.T + offsets) < threshold).sum(axis=0)
+    distances = sample @ normals.T
+    distances += offsets
+    counts = np.count_nonzero(np.abs(distances, out=distances) < threshold, axis=0)
     best = int(np.argmax(counts))
     inliers = np.flatnonzero(np.abs(points @ normals[best] + offsets[best]) < threshold)
     centre = points[inliers].mean(axis=0)
@@ -710,7 +778,7 @@ def _is_platform_face(points, normal, *, min_length=400.0, cell=20.0, min_cover=
 
 def _check_extent(points):
     """Refuse clouds no unit makes a person of, before their squares overflow the PCA."""
-    span = float(np.ptp(points, axis=0).max())
+    span = float((_column_max(points) - _column_min(points)).max())
     if span == 0.0:
         raise NotAHumanScanError(
             f"expected a body scan, got {len(points)} points all at one position"

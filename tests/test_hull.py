@@ -103,6 +103,18 @@ def test_agrees_with_alphashape_reference():
         assert fast.symmetric_difference(ref).area < 0.01 * ref.area
 
 
+def test_both_triangulations_give_the_same_polygon_vertex_for_vertex():
+    # an annulus beside a Y: two parts and a hole, thinned as in the pipeline
+    points = np.vstack([_y_shape(20000), _annulus(6000) * 0.3 + [0.5, 1.0]])
+    geos, qhull = (
+        gh.alpha_hull(points, alpha=0.04, decimate=0.008, triangulation=t)
+        for t in ("geos", "qhull")
+    )
+    assert isinstance(geos, MultiPolygon) and sum(len(p.interiors) for p in geos.geoms) == 1
+    # the same rings, each drawn from its own start: normalised, equal exactly
+    assert geos.normalize().equals_exact(qhull.normalize(), tolerance=0)
+
+
 def test_reference_fills_holes_ours_keep_them():
     points = _annulus(3000)
     fast = gh.alpha_hull(points, alpha=0.08)

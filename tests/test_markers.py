@@ -85,6 +85,21 @@ def test_marker_depths_mid_way_between_front_and_back():
     np.testing.assert_allclose(quarter, -0.05 + 0.25 * 0.2, atol=1e-3)
 
 
+def test_marker_depths_read_the_points_near_each_marker_and_nowhere_else():
+    rng = np.random.default_rng(3)
+    points = rng.uniform([0, -0.3, -0.1], [1, 0.3, 0.1], (30_000, 3))
+    markers = np.vstack([rng.uniform([0, -0.3], [1, 0.3], (40, 2)), [[-0.5, 0.0], [np.nan, 0.0]]])
+    depth, fallback = marker_depths(markers, points, radius=0.01, fractions=0.3)
+    for (height, lateral), d, fell in zip(markers[:40], depth, fallback):
+        # brute force: the first of r, 2r, 4r with 10 points within it
+        gap = np.hypot(points[:, 0] - height, points[:, 1] - lateral)
+        r = next(r for r in (0.01, 0.02, 0.04) if (gap < r).sum() >= 10)
+        front, back = np.percentile(points[gap < r, 2], [2.0, 98.0])
+        assert not fell and d == pytest.approx(front + 0.3 * (back - front), abs=1e-12)
+    # below the feet nothing is near (no section either), and a marker not found has no depth
+    assert fallback[40:].tolist() == [True, True] and depth[40:].tolist() == [0.0, 0.0]
+
+
 def test_lift_markers_back_to_the_input_frame_with_flags():
     rng = np.random.default_rng(1)
     # a box-shaped "body" 1700 mm tall, 400 wide, 200 deep, in its own frame

@@ -90,6 +90,23 @@ def test_density_filter_agrees_with_open3d_statistical_filter():
     assert (ours == reference).mean() > 0.99
 
 
+def test_density_filter_counts_the_same_on_a_grid_made_huge_by_a_far_point(body):
+    # a stray return 1 km above the head makes the voxel grid too large for a
+    # dense table of cells: the counts then come from sorting, and the body's
+    # points must keep the same verdicts (the grid's corner does not move)
+    far = np.vstack([body.points, body.points.max(axis=0) + [0.0, 0.0, 1e6]])
+    mask, far_mask = (
+        density_outlier_mask(body.points, cell=12.0),
+        density_outlier_mask(far, cell=12.0),
+    )
+    assert np.array_equal(far_mask[:-1], mask) and not far_mask[-1]
+    # and the verdicts are those of counting the 27 voxels around each point by brute force
+    cells = np.floor((body.points - body.points.min(axis=0)) / 12.0).astype(np.int64)
+    some = np.random.default_rng(0).choice(len(cells), 300, replace=False)
+    counts = [(np.abs(cells - cells[i]).max(axis=1) <= 1).sum() - 1 for i in some]
+    assert np.array_equal(mask[some], np.array(counts) >= 4)
+
+
 def test_voxel_downsampling_keeps_one_real_point_per_voxel(body):
     keep = voxel_downsample_mask(body.points, 20.0)
     kept = body.points[keep]
@@ -203,3 +220,18 @@ def test_platform_search_finds_the_same_floor_with_open3d_segment_plane(monkeypa
     assert ours[0] == pytest.approx(-1000.0, abs=3.0)
     assert ours[0] == pytest.approx(theirs[0], abs=1.0)
     assert (ours[1] == theirs[1]).mean() > 0.999
+
+
+def test_a_stray_return_far_away_is_dropped_without_overflowing_the_voxel_keys():
+    rng = np.random.default_rng(3)
+    body = rng.normal(0.0, 200.0, size=(4000, 3))
+    # far beyond the body (the grid starts at the body's lowest corner either way)
+    far = np.vstack([body, [[1e11, 1e11, 0.0], [5e10, 0.0, 1e11]]])
+    with np.errstate(all="raise"):
+        kept = density_outlier_mask(far, cell=20.0)
+        voxels = voxel_downsample_mask(far, 20.0)
+    # the body's points are judged as without the strays, and the strays dropped
+    np.testing.assert_array_equal(kept[:-2], density_outlier_mask(body, cell=20.0))
+    assert not kept[-2:].any()
+    np.testing.assert_array_equal(voxels[:-2], voxel_downsample_mask(body, 20.0))
+    assert voxels[-2:].all()  # each alone in its voxel

@@ -39,10 +39,14 @@ def alpha_hull(points, *, alpha=ALPHA, triangulation="geos", decimate=None):
         Radius: triangles whose circumcircle is at least this large are left
         out.  alphashape's parameter for the same hull is ``1 / alpha``.
     triangulation : {"geos", "qhull"}, optional
-        Delaunay triangulator: GEOS (``shapely.delaunay_triangles``, about
-        1.5x faster than Qhull on 250 k points, see benchmarks/bench_hull.py)
-        or Qhull (``scipy.spatial.Delaunay``).  Both give the same hull, up to
-        ties between co-circular points.
+        Delaunay triangulator: GEOS (``shapely.delaunay_triangles``) or Qhull
+        (``scipy.spatial.Delaunay``).  Both give the same polygon, up to ties
+        between co-circular points, Qhull's rings starting at other vertices.
+        On the projection of data_samples/subject_002.ply Qhull takes 27 %
+        fewer instructions for the exact hull (211 k points) and 23 % fewer
+        thinned at alpha / 5 (valgrind's callgrind), but on a loaded machine
+        GEOS took 15 % less CPU time, thinned, as it does on the uniform
+        silhouette of benchmarks/bench_hull.py: GEOS stays the default.
     decimate : float or None, optional
         Off (``None``) by default, and the hull is then exact.  A cell size
         ``s`` (below ``alpha / 2``) thins the interior before triangulating:
@@ -67,18 +71,18 @@ def alpha_hull(points, *, alpha=ALPHA, triangulation="geos", decimate=None):
     """
     points = check_points(points, dim=2, min_points=0)
     alpha = _check_alpha(alpha)
-    points = _distinct(points)
     if decimate is not None:
         points = _thin_interior(points, float(decimate))
-    triangles = _delaunay(points, triangulation)
-    kept = triangles[_circumradius(points[triangles]) < alpha].astype(np.int64)
-    # Each kept triangle's sides, directed so that the triangle is on their
-    # left.  A side lies on the boundary unless a second kept triangle shares it.
-    side_from = kept.ravel()
-    side_to = kept[:, [1, 2, 0]].ravel()
-    low, high = np.minimum(side_from, side_to), np.maximum(side_from, side_to)
-    boundary = _unpaired(low * len(points) + high)
-    start, end = points[side_from[boundary]], points[side_to[boundary]]
+    points = _distinct(points)
+    triangles, neighbours = _delaunay(points, triangulation)
+    kept = _circumradius(points[triangles]) < alpha
+    # Side k of a triangle runs from its corner k to corner k + 1, with the
+    # triangle on its left, and faces corner k + 2; it lies on the boundary of
+    # the union unless the triangle across it is kept too.
+    across = neighbours[:, [2, 0, 1]]
+    triangle, side = np.nonzero(kept[:, None] & ~(kept[across] & (across >= 0)))
+    start = points[triangles[triangle, side]]
+    end = points[triangles[triangle, (side + 1) % 3]]
     if not len(start):
         return Polygon()
     faces = shapely.get_parts(shapely.polygonize(shapely.linestrings(np.stack([start, end], 1))))
@@ -196,23 +200,31 @@ def fill_holes(hull):
 
 
 def _delaunay(points, method):
-    """Delaunay triangles of distinct, (x, y)-sorted points, (m, 3) int, counter-clockwise."""
+    """Delaunay triangles of distinct, (x, y)-sorted points, counter-clockwise.
+
+    Returns ``(triangles, neighbours)``, (m, 3) int each: the corners of every
+    triangle, and the triangle across the side facing each corner (-1 on the
+    convex hull).
+    """
     if len(points) < 3:
-        triangles = np.zeros((0, 3), dtype=np.intp)
+        triangles = neighbours = np.zeros((0, 3), dtype=np.intp)
     elif method == "qhull":
         try:
-            triangles = Delaunay(points).simplices
+            triangulation = Delaunay(points)
+            triangles, neighbours = triangulation.simplices, triangulation.neighbors
         except QhullError:  # all points on one line: no triangles
-            triangles = np.zeros((0, 3), dtype=np.intp)
+            triangles = neighbours = np.zeros((0, 3), dtype=np.intp)
     elif method == "geos":
         collection = shapely.delaunay_triangles(shapely.multipoints(points))
         corners = shapely.get_coordinates(collection).reshape(-1, 4, 2)[:, :3]
         triangles = _indices_of(points, corners)
+        neighbours = _neighbours(triangles, len(points))
     else:
         raise InputError(f"expected triangulation 'geos' or 'qhull', got {method!r}")
     clockwise = _cross(points[triangles]) < 0
     triangles[clockwise] = triangles[clockwise][:, [0, 2, 1]]
-    return triangles
+    neighbours[clockwise] = neighbours[clockwise][:, [0, 2, 1]]
+    return triangles, neighbours
 
 
 def _indices_of(points, coords):
@@ -232,15 +244,20 @@ def _indices_of(points, coords):
     return index
 
 
-def _unpaired(codes):
-    """Positions of the codes that occur exactly once, in input order."""
+def _neighbours(triangles, n_points):
+    """(m, 3) int : the triangle across the side facing each corner, -1 where none.
+
+    Two triangles share a side when they share its two corners: sorting the
+    sides' corner pairs puts the two copies of each inner side next to each other.
+    """
+    ends = np.sort(triangles[:, [[1, 2], [2, 0], [0, 1]]], axis=-1).reshape(-1, 2)
+    codes = ends[:, 0].astype(np.int64) * n_points + ends[:, 1]
     order = np.argsort(codes, kind="stable")
-    ranked = codes[order]
-    repeated = np.zeros(len(codes), dtype=bool)
-    same = ranked[1:] == ranked[:-1]
-    repeated[1:] |= same
-    repeated[:-1] |= same
-    return np.sort(order[~repeated])
+    pair = np.flatnonzero(codes[order][1:] == codes[order][:-1])
+    neighbours = np.full(len(codes), -1, dtype=np.intp)
+    neighbours[order[pair]] = order[pair + 1] // 3
+    neighbours[order[pair + 1]] = order[pair] // 3
+    return neighbours.reshape(-1, 3)
 
 
 def _circumradius(corners):
@@ -281,7 +298,9 @@ def _distinct(points):
 def _thin_interior(points, size):
     """Keep every point of cells next to an empty cell, one point of each other cell.
 
-    The hull's edge is drawn from points near empty space, which all stay.
+    The one point is the cell's least in (x, y) order, so that the thinned
+    set does not depend on the order of ``points``. The hull's edge is drawn
+    from points near empty space, which all stay.
     Where every cell is occupied, one point per cell leaves no empty circle
     wider than ``size * sqrt(2)``, so no hole opens there while
     ``size < alpha / sqrt(2)``.
@@ -290,18 +309,27 @@ def _thin_interior(points, size):
         raise InputError(f"expected decimate as a cell size > 0 or None, got {size}")
     if not len(points):
         return points
-    cells = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
-    shape = cells.max(axis=0) + 3  # one empty cell of padding on each side
+    # numpy reduces single columns many times faster than the rows of an (n, 2) array
+    lowest = np.array([points[:, 0].min(), points[:, 1].min()])
+    cells = np.floor((points - lowest) / size).astype(np.int64)
+    shape = np.array([cells[:, 0].max(), cells[:, 1].max()]) + 3  # empty cells around
     occupied = np.zeros(shape, dtype=bool)
     occupied[cells[:, 0] + 1, cells[:, 1] + 1] = True
     surrounded = np.ones((shape[0] - 2, shape[1] - 2), dtype=bool)
     for di in range(3):
         for dj in range(3):
             surrounded &= occupied[di : di + shape[0] - 2, dj : dj + shape[1] - 2]
-    _, first = np.unique(cells[:, 0] * shape[1] + cells[:, 1], return_index=True)
-    keep = ~surrounded[cells[:, 0], cells[:, 1]]
-    keep[first] = True
-    return points[keep]
+    inner = surrounded[cells[:, 0], cells[:, 1]]
+    # each surrounded cell's least point, by np.minimum.at rather than a sort
+    key = cells[inner, 0] * shape[1] + cells[inner, 1]
+    x, y = points[inner, 0], points[inner, 1]
+    least_x = np.full(shape[0] * shape[1], np.inf)
+    np.minimum.at(least_x, key, x)
+    tied = x == least_x[key]
+    least_y = np.full(len(least_x), np.inf)
+    np.minimum.at(least_y, key[tied], y[tied])
+    cell = np.flatnonzero(least_y < np.inf)
+    return np.vstack([points[~inner], np.column_stack([least_x[cell], least_y[cell]])])
 
 
 def _check_alpha(alpha):
