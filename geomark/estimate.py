@@ -1,15 +1,22 @@
 """Marker estimation from a body scan: the estimators and the registry of methods.
 
-``estimate_markers(scan, method="maier2011")`` looks the method up in
+``estimate_markers(scan, method=...)`` looks the method up in
 :data:`METHODS` and fits its estimator. :class:`Maier2011` is the thesis'
 pipeline (§3.3) as a composition of the stages of :mod:`geomark.pipeline`:
 preprocess, project, hull, skeleton, then per Monte-Carlo run segment (a
 1-D SOM of 22 nodes by default) and label (one :class:`~geomark.label.LabelRules`),
-and last the lift of the mean markers back to 3-D.
+and last the lift of the mean markers back to 3-D. Two methods compose it:
+
+* ``"maier2011"``: the thesis - the SOM's nodes place the markers (rules
+  :data:`~geomark.label.THESIS_RULES`); one SOM run varies with its seed by
+  20-60 mm per marker, so the estimate is the mean of 10 runs (the
+  thesis' Monte-Carlo mean, §4.2), each fitted to 20 000 of the points;
+* ``"skeleton"`` (:data:`DEFAULT_METHOD`): geomark's rules
+  (:data:`~geomark.label.GEOMARK_RULES`) - the markers from the medial axis
+  and the hull; the SOM is not read, so the seed changes nothing.
 
 The segmenter is the only random stage; ``n_runs`` repeats it (and the
-labelling) with seeds drawn from ``rng`` and averages the markers, like the
-thesis' 10 Monte-Carlo runs per subject (§4.2).
+labelling) with seeds drawn from ``rng`` and averages the markers.
 
 New methods register with :func:`register_method`.
 """
@@ -27,11 +34,11 @@ from . import pipeline
 from ._validation import check_rng
 from .cluster.som import SOM1D
 from .errors import InputError
-from .label import GEOMARK_RULES, RULE_NAMES, THESIS_RULES, as_rules
+from .label import GEOMARK_RULES, RULE_NAMES, as_rules
 from .shape.hull import ALPHA
 
 
-def estimate_markers(scan, *, method="maier2011", rng=None, return_stages=False, **params):
+def estimate_markers(scan, *, method=None, rng=None, return_stages=False, **params):
     """Estimate the 13 markers of a body scan.
 
     Parameters
@@ -39,8 +46,8 @@ def estimate_markers(scan, *, method="maier2011", rng=None, return_stages=False,
     scan : geomark.io.Scan or (n, 3) float
         The scan; a bare array is taken in millimetres unless its size says
         metres (see :func:`geomark.preprocess.prepare_scan`).
-    method : str
-        A key of :data:`METHODS`.
+    method : str, optional
+        A key of :data:`METHODS`; :data:`DEFAULT_METHOD` when not given.
     rng : int or numpy.random.Generator, optional
         Seed of every random choice; the same seed gives the same markers.
     return_stages : bool
@@ -69,8 +76,9 @@ def estimate_markers(scan, *, method="maier2011", rng=None, return_stages=False,
     >>> import geomark as gm
     >>> ms = gm.estimate_markers(gm.read_scan("data_samples/subject_001.ply"), rng=0)
     >>> ms.method, ms.units, len(ms.to_array())
-    ('maier2011', 'mm', 13)
+    ('skeleton', 'mm', 13)
     """
+    method = DEFAULT_METHOD if method is None else method
     if not isinstance(method, str) or method not in METHODS:
         raise InputError(f"expected method one of {sorted(METHODS)}, got {method!r}")
     entry = METHODS[method]
@@ -158,9 +166,8 @@ class Maier2011(MarkerEstimator):
 
     Parameters
     ----------
-    rules : LabelRules or str, optional
-        The labelling rules or a preset's name (``"geomark"``, ``"thesis"``);
-        geomark's by default.
+    rules : LabelRules or str
+        The labelling rules or a preset's name (``"thesis"``, ``"geomark"``).
     segmenter : estimator, optional
         Any clusterer of the scikit-learn shape (see
         :func:`geomark.pipeline.segment`), e.g. ``KMeans(n_clusters=22)``;
@@ -169,6 +176,10 @@ class Maier2011(MarkerEstimator):
         Nodes of the default SOM (thesis §3.3.2: 22).
     som_params : dict, optional
         Further parameters of the default :class:`~geomark.cluster.SOM1D`.
+    fit_sample : int or None
+        Points the segmenter is fitted to, drawn afresh for every run (None:
+        all of them). The SOM sees 12 000 samples in all, so 20 000 points
+        lose it nothing and save it the pass over a 250 k-point scan.
     alpha : float
         Alpha-hull radius in normalised units (thesis §3.3.3: 0.025).
     hull_decimate : float or None
@@ -180,7 +191,8 @@ class Maier2011(MarkerEstimator):
     depth_radius : float
         Search radius of :func:`geomark.markers.marker_depths`, normalised.
     n_runs : int
-        Monte-Carlo runs of the segmenter whose markers are averaged (thesis: 10).
+        Runs of the segmenter whose markers are averaged (the thesis' Monte
+        Carlo: 10).
     preprocess_params : dict, optional
         Further keyword arguments of :func:`geomark.preprocess.prepare_scan`.
     name : str
@@ -202,16 +214,17 @@ class Maier2011(MarkerEstimator):
     def __init__(
         self,
         *,
-        rules=None,
+        rules="thesis",
         segmenter=None,
         n_nodes=22,
         som_params=None,
+        fit_sample=20_000,
         alpha=ALPHA,
         hull_decimate=0.005,
         skeleton="scanline",
         skeleton_spacing=0.005,
         depth_radius=0.01,
-        n_runs=1,
+        n_runs=10,
         preprocess_params=None,
         name="maier2011",
         random_state=None,
@@ -220,6 +233,7 @@ class Maier2011(MarkerEstimator):
         self.segmenter = segmenter
         self.n_nodes = n_nodes
         self.som_params = som_params
+        self.fit_sample = fit_sample
         self.alpha = alpha
         self.hull_decimate = hull_decimate
         self.skeleton = skeleton
@@ -235,6 +249,9 @@ class Maier2011(MarkerEstimator):
         rules = as_rules(self.rules)
         segmenter = self._segmenter()
         n_runs = _positive_int(self.n_runs, "n_runs")
+        fit_sample = (
+            None if self.fit_sample is None else _positive_int(self.fit_sample, "fit_sample")
+        )
         rng = check_rng(self.random_state)
         # one independent stream per random stage, all drawn from rng
         prepare_rng, *run_rngs = (
@@ -251,7 +268,10 @@ class Maier2011(MarkerEstimator):
         clock.lap("skeleton")
         runs = []
         for run_rng in run_rngs:
-            segmentation = pipeline.segment(projection.points2d, segmenter, outline, rng=run_rng)
+            points2d = projection.points2d
+            if fit_sample is not None and fit_sample < len(points2d):
+                points2d = points2d[run_rng.choice(len(points2d), size=fit_sample, replace=False)]
+            segmentation = pipeline.segment(points2d, segmenter, outline, rng=run_rng)
             clock.lap("segment")
             runs.append(
                 pipeline.Run(segmentation, pipeline.label(segmentation, graph, outline, rules))
@@ -294,17 +314,20 @@ class Maier2011(MarkerEstimator):
 METHODS = {}
 
 register_method(
-    "maier2011",
+    "skeleton",
     Maier2011,
-    {"rules": GEOMARK_RULES},
-    description="thesis pipeline (PCA, SOM, alpha hull, medial axis) with geomark's rules",
+    {"rules": GEOMARK_RULES, "n_runs": 1, "fit_sample": None},
+    description="geomark's rules: markers from the medial axis and the hull of the projection",
 )
 register_method(
-    "maier2011-thesis",
+    "maier2011",
     Maier2011,
-    {"rules": THESIS_RULES},
-    description="thesis pipeline with the labelling rules of thesis §3.3.4, literally",
+    {},
+    description="the thesis: markers from the nodes of a 22-node SOM, mean of 10 SOM runs",
 )
+
+#: What :func:`estimate_markers` and the command line use unless told.
+DEFAULT_METHOD = "skeleton"
 
 
 class _Clock:

@@ -15,8 +15,10 @@
 # # 01 · Explore one scan, stage by stage
 #
 # geomark finds 13 joint-centre markers (head, shoulders, elbows, wrists, hip
-# joint centres, knees, ankles) in the point cloud of one standing person. The
-# method, **maier2011**, follows M. J. Maier's 2011 AFIT thesis:
+# joint centres, knees, ankles) in the point cloud of one standing person. Its
+# two methods share these stages, after M. J. Maier's 2011 AFIT thesis:
+# **maier2011** (the thesis: the SOM's nodes place the markers) and
+# **skeleton** (the default: geomark's rules read the medial axis and the hull):
 #
 # ```
 # scan → preprocess → project ─┬→ hull → skeleton ─┐
@@ -201,14 +203,15 @@ print(f"{keep.sum()} of {len(centres)} nodes kept")
 # ## 7 · Label the markers (thesis §3.3.4)
 #
 # Anthropometric rules split the skeleton into head, arms, legs and torso and
-# place the 13 markers in the coronal plane: knees and hips at fractions of
-# stature, ankles, head and arm joints from the medial axis and the kept SOM
-# nodes. A marker that could only be guessed is flagged `inferred`.
+# place the 13 markers in the coronal plane. geomark's rules (the `skeleton`
+# method) read the medial axis and the hull: knees and hips at their mean
+# heights, ankles, head and arm joints on the limbs' axes. A marker that could
+# only be guessed is flagged `inferred`.
 #
 # **Parameters to try**: a `gm.LabelRules` — the presets `"geomark"` (default)
-# and `"thesis"` (the thesis' rules literally), or changes such as
-# `gm.LabelRules().replace(knee_height=0.25, hip_height=0.45)` (the thesis'
-# fractions of stature; geomark uses 0.285 and 0.52, where they are).
+# and `"thesis"` (method `maier2011`: the kept SOM nodes place the markers,
+# docs/maier2011.md), or changes such as
+# `gm.LabelRules().replace(knee_height=0.25)`.
 
 # %%
 rules = gm.LabelRules()
@@ -237,7 +240,7 @@ markers = pipeline.marker_set(
     [run],
     lifted,
     checks=checks,
-    method="maier2011",
+    method="skeleton",
     scan=scan.name,
     seconds=time.perf_counter() - start,
 )
@@ -291,7 +294,9 @@ viz.show3d(scan, markers, truth, max_points=20_000, rng=SEED)
 #   offset (floor at z = −1000 mm), `subject_004` misses a hand and forearm end
 #   (watch the `inferred` flags);
 # - `alpha=0.015` or `0.05` in step 4, `kind="voronoi"` in step 5;
-# - `rules = "thesis"` in step 7 (the preset `geomark.label.THESIS_RULES`) — the thesis' own rules,
-#   ~90 mm mean error on a synthetic population against ~18 mm for geomark's;
-# - the seed in step 6: with geomark's rules the markers hardly move, since
-#   they are read from the medial axis rather than from the SOM nodes.
+# - `rules = "thesis"` in step 7 (the preset `geomark.label.THESIS_RULES`) — the
+#   thesis' own rules, ~50 mm mean error on a synthetic population against
+#   ~18 mm for geomark's (docs/maier2011.md);
+# - the seed in step 6: with geomark's rules the markers do not move, since
+#   they are read from the medial axis; with the thesis' they move by 20-60 mm,
+#   which is why `method="maier2011"` averages 10 SOM runs.

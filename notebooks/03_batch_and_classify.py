@@ -248,8 +248,8 @@ print("thesis (LDA, CAESAR):", {case: next(iter(v.values())) for case, v in thes
 # ## Try
 #
 # - `N_PER_GENDER = 50` and `RUNS = 10` (the thesis' runs), with more time;
-# - `method="maier2011-thesis"` in `run_batch` and `monte_carlo`: the thesis'
-#   own rules, much larger errors and a real seed-to-seed spread;
+# - `method="maier2011"` in `run_batch` and `monte_carlo`: the thesis' method,
+#   larger errors and a real seed-to-seed spread;
 # - `make_body(..., noise=2.0, outliers=0.01, platform=True)`: a noisier scan.
 
 # %% [markdown]

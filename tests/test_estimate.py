@@ -10,10 +10,17 @@ from sklearn.cluster import KMeans
 
 import geomark as gm
 from geomark.errors import GeomarkError, InputError, NotAHumanScanError
-from geomark.estimate import METHODS, Maier2011, Method, estimate_markers, register_method
+from geomark.estimate import (
+    DEFAULT_METHOD,
+    METHODS,
+    Maier2011,
+    Method,
+    estimate_markers,
+    register_method,
+)
 from geomark.evaluate import marker_errors
 from geomark.io import Scan, read_scan
-from geomark.label import THESIS_RULES, LabelRules
+from geomark.label import GEOMARK_RULES, THESIS_RULES, LabelRules
 from geomark.markers import FLAG_INFERRED, MARKER_NAMES, MarkerSet
 from geomark.synth.procedural import make_body
 
@@ -61,7 +68,7 @@ def test_thesis_heights_place_knees_and_hips_at_its_heights(body):
 def test_markerset_fields_and_stages(body, estimate):
     markers, stages = estimate
     assert isinstance(markers, MarkerSet) and stages.markers is markers
-    assert markers.method == "maier2011" and markers.units == "mm"
+    assert markers.method == "skeleton" and markers.units == "mm"
     assert markers.seconds > 0
     assert set(stages.prepared.frame.to_dict()) <= set(markers.frame)
     assert set(stages.seconds) == {
@@ -121,20 +128,20 @@ def test_same_seed_same_markers_and_runs_are_averaged(body):
 
 
 def test_estimator_class_and_registry(body):
-    est = Maier2011(n_nodes=20, random_state=0)
+    est = Maier2011(n_nodes=20, n_runs=2, random_state=0)
     assert est.get_params()["n_nodes"] == 20 and est.get_params()["alpha"] == 0.025
-    assert est.get_params()["rules"] is None  # stored unchanged
+    assert est.get_params()["rules"] == "thesis"  # stored unchanged
     assert clone(est).get_params() == est.get_params()
     assert est.fit(body.points) is est
     assert est.markers_.to_array().shape == (13, 3)
     assert est.stages_.segmentation.centres.shape == (20, 2)
     assert est.markers_.method == "maier2011"
-    entry = METHODS["maier2011-thesis"]
-    assert isinstance(entry, Method) and entry.estimator is Maier2011
-    assert entry.params["rules"] == THESIS_RULES and "\n" not in entry.description
-    assert estimate_markers(body.points, method="maier2011-thesis", rng=0).method == (
-        "maier2011-thesis"
-    )
+    thesis, skeleton = METHODS["maier2011"], METHODS["skeleton"]
+    assert isinstance(thesis, Method) and thesis.estimator is skeleton.estimator is Maier2011
+    assert dict(thesis.params) == {} and "\n" not in thesis.description
+    assert skeleton.params["rules"] == GEOMARK_RULES and skeleton.params["n_runs"] == 1
+    assert DEFAULT_METHOD == "skeleton"
+    assert estimate_markers(body.points, rng=0).method == "skeleton"
 
 
 def test_register_a_method(body):
@@ -253,14 +260,25 @@ def test_legs_together_are_inferred_not_invented():
     assert np.all(np.isfinite(markers.to_array()))
 
 
-def test_thesis_rules_run_and_give_every_marker(body):
-    markers = estimate_markers(body.points, rng=0, rules=THESIS_RULES)
+def test_maier2011_reads_the_som_so_its_seed_matters_and_its_runs_are_averaged(body):
+    markers, stages = estimate_markers(body.points, method="maier2011", rng=0, return_stages=True)
     errors = marker_errors(markers, body.truth)
     assert np.all(np.isfinite(errors))
     # SOM nodes are 0.05-0.1 of stature apart: coarse, but on the right joints
-    assert np.median(errors) < 100.0
-    by_name = estimate_markers(body.points, rng=0, method="maier2011-thesis")
-    np.testing.assert_array_equal(by_name.to_array(), markers.to_array())
+    assert np.median(errors) < 60.0, dict(zip(MARKER_NAMES, errors.round(1)))
+    # ten runs, each fitted to 20 000 of the points, averaged
+    assert len(stages.runs) == 10
+    np.testing.assert_allclose(stages.markers2d, stages.run_markers2d.mean(axis=0))
+    runs = stages.run_markers2d
+    assert np.ptp(runs, axis=0).max() > 0  # the runs differ: the nodes place the markers
+    other = estimate_markers(body.points, method="maier2011", rng=1)
+    assert np.abs(other.to_array() - markers.to_array()).max() > 0.1
+    again = estimate_markers(body.points, method="maier2011", rng=0)
+    np.testing.assert_array_equal(again.to_array(), markers.to_array())
+    # the thesis' rules by name on the default estimator are the same method
+    by_rules = estimate_markers(body.points, rng=0, method="skeleton", rules=THESIS_RULES,
+                                n_runs=10, fit_sample=20_000)  # fmt: skip
+    np.testing.assert_array_equal(by_rules.to_array(), markers.to_array())
 
 
 def test_voronoi_medial_axis_works_too(body):

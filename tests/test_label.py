@@ -20,7 +20,7 @@ from geomark.label import (
 )
 from geomark.markers import FLAG_INFERRED, MARKER_NAMES
 from geomark.shape import SkeletonGraph
-from geomark.shape.polyline import polyline_length, project_onto_polyline
+from geomark.shape.polyline import polyline_length
 
 
 def _chain(start, end, step=0.005):
@@ -90,15 +90,25 @@ def test_leg_rules_on_a_straight_leg():
     assert rules.ankle(np.empty((0, 2)), leg) is None
 
 
-def test_arm_joints_take_three_nodes_top_first_centred_on_the_line():
-    arm = _chain((0.4, 0.3), (0.6, 0.2))
-    nodes = np.array([[0.45, 0.285], [0.55, 0.215], [0.66, 0.17], [0.9, 0.0], [0.2, 0.0]])
-    joints = arms.arm_joints(nodes, arm, extension=0.1)
-    assert set(joints) == {"shoulder", "elbow", "wrist"}
-    assert joints["shoulder"][0] > joints["elbow"][0] > joints["wrist"][0]
-    np.testing.assert_allclose(joints["wrist"], project_onto_polyline(nodes[0], arm))
-    two = arms.arm_joints(nodes[:2], arm, joints=("shoulder", "elbow", "wrist"), extension=0.12)
+def test_arm_joints_take_the_top_node_and_the_nodes_nearest_the_joints_places():
+    # a straight arm from the armpit (0.6, 0.2) to the hand's tip (0.2, 0.4):
+    # the line is extended past the armpit to the shoulders' height
+    arm = _chain((0.2, 0.4), (0.6, 0.2))
+    along = lambda t: (0.6 - 0.4 * t, 0.2 + 0.2 * t)  # noqa: E731  t = 0 at the armpit
+    top = along(-0.2)  # above the armpit, on the extended line
+    nodes = np.array([top, along(0.1), along(0.3), along(0.7), along(0.95), (0.9, 0.0)])
+    joints = arms.arm_joints(nodes, arm, extension=0.12)
+    np.testing.assert_allclose(joints["shoulder"], top, atol=1e-9)
+    # from the top node (t = -0.2) to the tip (t = 1) the wrist lies at 0.74
+    # of the way (t = 0.69) and the elbow at 0.32 (t = 0.18): the nodes at
+    # t = 0.7 and t = 0.1 are nearest; t = 0.95 is the hand
+    np.testing.assert_allclose(joints["wrist"], along(0.7), atol=1e-9)
+    np.testing.assert_allclose(joints["elbow"], along(0.1), atol=1e-9)
+    # fewer nodes than joints: the top one is the shoulder, the other the wrist
+    two = arms.arm_joints(nodes[[0, 3]], arm, extension=0.12)
     assert set(two) == {"shoulder", "wrist"}
+    np.testing.assert_allclose(two["wrist"], along(0.7), atol=1e-9)
+    assert arms.arm_joints(np.array([[0.9, 0.0]]), arm, extension=0.12) == {}
 
 
 def test_head_is_mean_of_two_highest_nodes_or_below_the_vertex():
@@ -197,6 +207,37 @@ def test_label_markers_on_a_stick_figure():
     assert set(parts["node_parts"][:2]) == {"left_leg", "right_leg"}
 
 
+def test_thesis_labelling_reads_each_hips_side_and_the_heads_own_nodes():
+    graph = stick_figure()
+    som = np.array(
+        [
+            [0.04, 0.085],
+            [0.04, -0.085],
+            [0.25, 0.06],
+            [0.32, 0.05],
+            [0.25, -0.06],
+            [0.32, -0.05],
+            [0.49, 0.04],  # the left hip's nodes
+            [0.55, 0.04],
+            [0.41, -0.04],  # the right hip's
+            [0.47, -0.04],
+            [0.95, 0.0],  # the head's own node
+            [0.8, 0.0],  # the neck: on the head's limb, below the head
+            [0.52, 0.25],  # wrists at the hip line: not hip nodes
+            [0.52, -0.25],
+        ]
+    )
+    labelling = label_markers(som, graph, THESIS_RULES, hull=_stick_hull(graph))
+    markers = labelling.markers
+    # each hip's height is the mean of the two nodes of its side nearest 0.515
+    assert markers["left_hip"][0] == pytest.approx(0.52, abs=1e-9)
+    assert markers["right_hip"][0] == pytest.approx(0.44, abs=1e-9)
+    # the head is its one node above the neck, not the mean with the neck's
+    assert markers["head"][0] == pytest.approx(0.95, abs=1e-9)
+    # the knees: mean height of the two leg nodes nearest 0.285
+    assert markers["left_knee"][0] == pytest.approx(0.285, abs=5e-3)  # centred on the leg
+
+
 def test_label_markers_fills_a_missing_arm_from_the_other_side():
     graph = stick_figure()
     graph = graph.subgraph(~((graph.nodes[:, 1] < -0.15) & (graph.nodes[:, 0] < 0.7)))  # no R arm
@@ -235,7 +276,8 @@ def test_across_body_is_a_fraction_of_the_way_to_the_side():
 def test_label_rules_are_frozen_checked_and_have_presets():
     assert PRESETS == {"geomark": GEOMARK_RULES, "thesis": THESIS_RULES}
     assert as_rules(None) is GEOMARK_RULES and as_rules("thesis") is THESIS_RULES
-    assert (THESIS_RULES.knee_height, THESIS_RULES.hip_height) == (0.25, 0.45)
+    # the thesis' 0.25 and 0.45 in its space of ~1.14 statures (params' notes)
+    assert (THESIS_RULES.knee_height, THESIS_RULES.hip_height) == (0.285, 0.515)
     assert THESIS_RULES.hip_rule == "ankle_knee" and THESIS_RULES.arm_rule == "som"
     changed = THESIS_RULES.replace(knee_height=0.3)
     assert changed.knee_height == 0.3 and changed.hip_rule == "ankle_knee"

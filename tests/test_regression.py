@@ -1,11 +1,14 @@
-"""The pipeline reproduces the markers of geomark before its stages were split (issue 8).
+"""The methods give the markers they gave when their reference was recorded.
 
-tests/data/reference_markers.json holds the markers and flags that geomark
-gave on every shipped sample, for both methods and two seeds, just before
-maier2011 was split into the stages of geomark.pipeline; the stages, the
-LabelRules and the registry must give the same, to 1e-9 mm. The anatomy
-checks of geomark.plausibility came after that and only add flags of their
-own (``implausible:<rule>``); every other flag must be as it was.
+tests/data/reference_markers.json holds the markers and flags of every
+shipped sample, for both methods and two seeds, to 1e-9 mm. The ``skeleton``
+entries are what geomark's default method gave just before maier2011 was
+split into the stages of geomark.pipeline (issue 8; the method was then
+called maier2011); the ``maier2011`` entries were recorded when that method
+became the thesis' SOM-driven labelling (issue 10). A change that moves a
+marker must be made on purpose, with the reference re-recorded in the same
+commit. The anatomy checks of geomark.plausibility only add flags of their
+own (``implausible:<rule>``); every other flag must be as recorded.
 """
 
 import json
@@ -27,7 +30,7 @@ SCANS = sorted({key.split("|")[0] for key in REFERENCE})
 @pytest.mark.parametrize("scan_name", SCANS)
 def test_markers_and_flags_as_before(scan_name):
     scan = read_scan(SAMPLES / scan_name)
-    for method in ("maier2011", "maier2011-thesis"):
+    for method in ("skeleton", "maier2011"):
         for rng in (0, 5):
             expected = REFERENCE[f"{scan_name}|{method}|{rng}"]
             markers = estimate_markers(scan, method=method, rng=rng)

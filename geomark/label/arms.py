@@ -5,8 +5,8 @@ All arm placement lives here, in the normalised coronal space of
 left). :func:`place_arms` is what :func:`geomark.label.label_markers` calls;
 the rest are its steps:
 
-* the thesis' rule, :func:`arm_joints`: the three centres of an arm, top
-  first, are shoulder, elbow and wrist;
+* the thesis' rule, :func:`arm_joints`: the centres of an arm, top first,
+  are shoulder, elbow and wrist;
 * geomark's shoulders: the arm's straight lower part (:func:`arm_axis`)
   followed up until it leaves the top of the shoulder
   (:func:`shoulder_from_hull`), or a fraction of the shoulders' width
@@ -26,6 +26,7 @@ from ..markers import SIDES, other_side
 from ..shape.polyline import (
     arc_lengths,
     extend_polyline,
+    extend_to_height,
     point_along,
     polyline_coordinates,
     polyline_length,
@@ -212,13 +213,19 @@ def arm_by_proportions(path, reach, *, joints=ARM_JOINTS):
 
 
 def arm_joints(centres, arm_line, *, joints=ARM_JOINTS, extension, max_distance=ARM_NODE_DISTANCE):
-    """Shoulder, elbow and wrist from the three centres of one arm (thesis §3.3.4).
+    """Shoulder, elbow and wrist from the centres of one arm (thesis §3.3.4).
 
-    The thesis labels three lattice nodes per arm - from the shoulder down,
-    shoulder, elbow and wrist - and centres them on the skeleton. The arm's
-    skeleton stops at the armpit, where the arm meets the torso in the
-    coronal plane, so it is extended inwards along the arm's direction by
-    ``extension`` to reach the shoulder.
+    The thesis labels the lattice nodes of an arm - from the shoulder down,
+    shoulder, elbow and wrist - and centres them on the skeleton. It has
+    three nodes per arm; which three, when an arm holds more, it leaves
+    open. Here the top node is the shoulder and, going down the arm, the
+    node nearest each joint's place by the segment proportions
+    (:data:`ELBOW_FRACTION`, :data:`WRIST_FRACTION` of the way from the top
+    node to the hand's tip) is that joint - the search the thesis makes for
+    the knees and hips at their anthropometric heights. The arm's skeleton
+    stops at the armpit, where the arm meets the torso in the coronal plane,
+    so it is extended inwards along the arm's direction by ``extension`` to
+    reach the shoulder.
 
     Parameters
     ----------
@@ -227,29 +234,63 @@ def arm_joints(centres, arm_line, *, joints=ARM_JOINTS, extension, max_distance=
     arm_line : (j, 2) float
         The arm's skeleton polyline from the hand inwards.
     joints : tuple of str
-        The joints the arm shows, top first: as many centres are taken (a
-        truncated arm shows fewer; see :func:`visible_arm_joints`).
+        The joints the arm shows, top first (a truncated arm shows fewer;
+        see :func:`visible_arm_joints`).
     extension : float
-        Length added to the arm line beyond the armpit.
+        Length added to the arm line beyond the armpit (and more, straight
+        on, if it still ends below :data:`SHOULDER_HEIGHT`).
     max_distance : float
         Centres further than this from the extended arm line are not on the arm.
 
     Returns
     -------
     dict of str to (2,) float
-        The joints found. With fewer nearby centres than joints, the top one
-        is the shoulder and the lowest the last joint asked for.
+        The joints found, each on the extended line. An arm with fewer
+        centres than joints gives the top one as the shoulder and the others
+        to the joints nearest them.
     """
     centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
-    line = extend_polyline(arm_line, extension)
+    line = arm_line_to_shoulder(arm_line, extension=extension)
     if not len(centres) or not len(line):
         return {}
     along, dist, feet = polyline_coordinates(centres, line)
     near = np.flatnonzero(dist <= max_distance)
-    # the centres furthest up the arm line (furthest from the hand), top first
-    chosen = near[np.argsort(-along[near])][: len(joints)]
-    names = joints if len(chosen) == len(joints) else (joints[0], joints[-1])[: len(chosen)]
-    return {name: feet[index] for name, index in zip(names, chosen)}
+    if not len(near):
+        return {}
+    # along runs from the hand (0) inwards: the top centre is furthest along
+    near = near[np.argsort(-along[near])]
+    top, length = near[0], along[near[0]]
+    wanted = {"shoulder": 0.0, "elbow": ELBOW_FRACTION, "wrist": WRIST_FRACTION}
+    found, free = {"shoulder": feet[top]}, list(near[1:])
+    # the lowest joint first: the hand's end of the arm is the better defined
+    for joint in sorted(joints[1:], key=wanted.get, reverse=True):
+        if not free:
+            break
+        target = length * (1.0 - wanted[joint])
+        best = min(free, key=lambda i: abs(along[i] - target))
+        found[joint] = feet[best]
+        free = [i for i in free if along[i] > along[best]]
+    return found
+
+
+def arm_line_to_shoulder(arm_line, *, extension=0.12):
+    """An arm's skeleton line continued past the armpit towards the shoulder.
+
+    The line is extended straight on by ``extension`` and, if it still ends
+    below :data:`SHOULDER_HEIGHT` (an arm held close meets the torso low in
+    the coronal plane), on up to that height.
+
+    Parameters
+    ----------
+    arm_line : (j, 2) float
+        From the hand inwards.
+    extension : float
+
+    Returns
+    -------
+    (k, 2) float
+    """
+    return extend_to_height(extend_polyline(arm_line, extension), SHOULDER_HEIGHT)
 
 
 def arm_axis(arm_line, *, length=ARM_AXIS_LENGTH):

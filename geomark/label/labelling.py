@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from ..markers import MARKER_NAMES, SIDES
+from ..markers import MARKER_NAMES, SIDES, side_sign
 from . import refine
 from . import rules as anatomy
 from .arms import place_arms
@@ -69,15 +69,28 @@ def label_markers(centres, skeleton, rules=None, *, hull=None):
     for side in SIDES:
         if f"{side}_leg" in parts:
             leg_centres = centres[node_parts == f"{side}_leg"]
-            found |= _leg(side, parts, leg_centres, centres, skeleton, rules, hull)
+            # the hip's side of the body below the arms (thesis: the nodes
+            # nearest the hip line, for each hip)
+            lateral = side_sign(side) * (centres[:, 1] - parts["midline"])
+            body = np.isin(node_parts, [f"{side}_leg", "torso"]) & (lateral > 0)
+            found |= _leg(side, parts, leg_centres, centres[body], skeleton, rules, hull)
     found |= place_arms(centres, parts, None if rules.shoulder_rule == "som" else hull, rules)
     if "head" in parts:
-        found["head"] = anatomy.head(centres, parts["head"], vertex_offset=rules.head_offset)
+        # the head's own nodes when the head holds any (thesis: one, or two
+        # averaged), else the highest of all
+        head_centres = centres[
+            (node_parts == "head") & (centres[:, 0] >= anatomy.MIN_HEAD_NODE_HEIGHT)
+        ]
+        found["head"] = anatomy.head(
+            head_centres if len(head_centres) else centres,
+            parts["head"],
+            vertex_offset=rules.head_offset,
+        )
     markers, flags = refine.fill_missing(found, midline=parts["midline"])
     return Labelling(markers, flags, parts)
 
 
-def _leg(side, parts, leg_centres, centres, skeleton, rules, hull):
+def _leg(side, parts, leg_centres, side_centres, skeleton, rules, hull):
     """Ankle, knee and hip of one leg that was found."""
     leg = parts[f"{side}_leg"]
     if rules.ankle_height is None:
@@ -89,12 +102,15 @@ def _leg(side, parts, leg_centres, centres, skeleton, rules, hull):
         # coronal plane join the torso below the knees
         knee = anatomy.point_at_height(leg, rules.knee_height)
     else:
-        knee = anatomy.knee(leg_centres, leg, height=rules.knee_height)
+        # the nodes of this side of the body, not only those nearest the
+        # leg's skeleton: where the thighs touch, the leg's skeleton stops
+        # below the knee and the nodes around the knee are the torso's
+        knee = anatomy.knee(side_centres, leg, height=rules.knee_height)
     found = {f"{side}_ankle": ankle, f"{side}_knee": knee}
     if ankle is None or knee is None:
         return found
     # the hips lie above the crotch, where the legs have joined the torso
-    candidates = skeleton.nodes if rules.leg_candidates == "skeleton" else centres
+    candidates = skeleton.nodes if rules.leg_candidates == "skeleton" else side_centres
     hip = anatomy.hip(ankle, knee, candidates, height=rules.hip_height)
     if rules.hip_rule == "width" and hull is not None:
         by_width = anatomy.across_body(

@@ -4,16 +4,26 @@ Every rule of :mod:`geomark.label` reads its choices from one
 :class:`LabelRules`, passed down unchanged from the estimator to the rule.
 Two presets are named in :data:`PRESETS`:
 
-* ``"geomark"`` (:data:`GEOMARK_RULES`, the defaults): the thesis pipeline
-  with geomark's refinements where the thesis' choices measure poorly -
-  knees and hips searched at their mean heights in the normalised space
-  (feet at 0, vertex at 1), 0.285 and 0.52 of stature (Drillis & Contini
-  1966: knee 0.285; 0.288 and 0.519 measured on 40 geomark.synth
-  calibration subjects with landmark truth) instead of the thesis' 0.25 and
-  0.45, which lie ~60 and ~120 mm below the joints; hips from the pelvis'
-  width rather than the feet's spread; ankles, head, shoulders, elbows and
-  wrists from the medial axis rather than single SOM nodes;
-* ``"thesis"`` (:data:`THESIS_RULES`): thesis §3.3.4 literally.
+* ``"thesis"`` (:data:`THESIS_RULES`, method ``maier2011``): thesis §3.3.4 -
+  the SOM's nodes place the markers: ankles at the legs' lowest nodes,
+  knees and hips at the mean of the two nodes nearest the searched heights
+  (per leg, per side), the hips' lateral position on the ankle-knee line,
+  three nodes per arm (shoulder, elbow, wrist) and the head's nodes, each
+  centred on the medial axis. The thesis searches the knees and hips at
+  "x = 0.25" and "x = 0.45" of its scaled space; those lines fall on the
+  joints (the knee at 0.285 of stature, Drillis & Contini 1966; the hip
+  joint centre at 0.52) only if its unit is about 1.14 statures - e.g.
+  millimetres over 2000 for the CAESAR subjects' ~1.75 m - so in geomark's
+  space (feet at 0, vertex at 1) they are 0.25 x 1.14 = 0.285 and
+  0.45 x 1.14 = 0.515. Taken as fractions of stature they would lie ~60
+  and ~120 mm below the joints;
+* ``"geomark"`` (:data:`GEOMARK_RULES`, the defaults, method ``skeleton``):
+  the markers from the medial axis and the hull, the SOM not read - knees
+  and hips at their mean heights 0.285 and 0.52 (0.288 and 0.519 measured
+  on 40 geomark.synth calibration subjects with landmark truth), hips from
+  the pelvis' width rather than the feet's spread; ankles, head,
+  shoulders, elbows and wrists from the medial axis rather than single
+  nodes.
 """
 
 from __future__ import annotations
@@ -35,7 +45,8 @@ class LabelRules:
     ----------
     knee_height, hip_height : float
         Normalised heights the knees and hips are searched at (thesis §3.3.4:
-        0.25 and 0.45), in (0, 1).
+        0.25 and 0.45 of its scaled space, 0.285 and 0.515 of stature; see
+        the module's notes), in (0, 1).
     ankle_height : float or None
         Ankles on the leg's skeleton at this normalised height (the lateral
         malleolus lies at 0.039 of stature, Drillis & Contini 1966); None for
@@ -135,8 +146,8 @@ RULE_NAMES = tuple(field.name for field in dataclasses.fields(LabelRules))
 def as_rules(rules):
     """A :class:`LabelRules` from one, a preset name, or None (geomark's).
 
-    >>> as_rules("thesis").knee_height
-    0.25
+    >>> as_rules("thesis").hip_height
+    0.515
     """
     if rules is None:
         return GEOMARK_RULES
@@ -172,10 +183,10 @@ def check_number(value, name, low, high, *, open_low=False, open_high=False):
 # the presets are built last: building one runs the checks above
 #: geomark's rules (the defaults of :class:`LabelRules`; module docstring).
 GEOMARK_RULES = LabelRules()
-#: Thesis §3.3.4, literally.
+#: Thesis §3.3.4 (the module's notes say how its heights are read).
 THESIS_RULES = LabelRules(
-    knee_height=0.25,
-    hip_height=0.45,
+    knee_height=0.285,
+    hip_height=0.515,
     hip_rule="ankle_knee",
     leg_candidates="som",
     ankle_height=None,

@@ -33,6 +33,10 @@ MAX_FOOT_HEIGHT = 0.15
 ARM_END_HEIGHTS = (0.2, 0.85)
 #: The head's end is the top of the body.
 MIN_HEAD_HEIGHT = 0.8
+#: Centres of the head part above this height are the head's own (below is
+#: the neck and the shoulders: the chin lies at 0.87 and the acromia at 0.82
+#: of stature, Drillis & Contini 1966).
+MIN_HEAD_NODE_HEIGHT = 0.85
 #: Hip joint centres lie this fraction of the way from the midline to the
 #: side of the hips at their height: mean over 40 geomark.synth calibration
 #: subjects (seed 123) with landmark truth (0.40 +- 0.05).
