@@ -60,7 +60,9 @@ import time
 from collections import deque
 from pathlib import Path
 
+from ._parallel import progress_callback
 from .errors import GeomarkError, InputError
+from .estimate import DEFAULT_METHOD
 from .features import FEATURE_NAMES
 from .markers import MARKER_NAMES, MarkerSet
 
@@ -110,7 +112,7 @@ class BatchSettings:
     """
 
     out: str
-    method: str = "maier2011"
+    method: str = DEFAULT_METHOD
     runs: int = 1
     seed: int = 0
     timeout: float | None = None
@@ -150,7 +152,7 @@ def run_batch(
     inputs,
     out,
     *,
-    method="maier2011",
+    method=DEFAULT_METHOD,
     workers=None,
     scheduler=None,
     resume=False,
@@ -197,9 +199,12 @@ def run_batch(
     formats : sequence of str
         Further files per scan beside its marker JSON: ``"c3d"``, ``"trc"``
         (see :mod:`geomark.export`).
-    progress : callable, optional
-        Called with a dict per scan (``scan``, ``status`` — done, skipped or
-        failed —, ``seconds``, ``reason``, ``count``, ``total``).
+    progress : callable, bool or None
+        A callable is called with a dict per scan (``scan``, ``status`` —
+        done, skipped or failed —, ``seconds``, ``reason``, ``count``,
+        ``total``); ``True``: a bar on stderr with rate and ETA (tqdm's, or a
+        counter line); ``None`` (default): a bar when stderr is a terminal;
+        ``False``: nothing.
     estimate : callable, optional
         See :class:`BatchSettings`.
 
@@ -230,29 +235,34 @@ def run_batch(
     )
     _check_settings(out, settings, resume)
     start = time.perf_counter()
-    tables = _Tables(out)
     counts = {"done": 0, "skipped": 0, "failed": 0}
 
     def record(job, result):
         counts[result["status"]] += 1
         tables.add(job.stem, result)
-        if progress is not None:
-            event = {k: result.get(k) for k in ("status", "seconds", "reason")}
-            progress({"scan": job.stem, **event, "count": sum(counts.values()), "total": len(jobs)})
+        event = {k: result.get(k) for k in ("status", "seconds", "reason")}
+        event = {"scan": job.stem, **event, "count": sum(counts.values()), "total": len(jobs)}
+        if callable(progress):
+            progress(event)
+        elif on_done is not None:
+            on_done(event["count"], event["total"])
 
-    try:
-        todo = []
-        for job in jobs:
-            kept = _existing_result(job, settings) if resume else None
-            if kept is None:
-                todo.append(job)
-            else:
-                record(job, {"status": "skipped", "row": _row(job, "skipped", None, kept)})
-        engine = _process_pool if scheduler is None else _dask
-        engine(todo, settings, workers, scheduler, retries, record)
-        summary, errors = tables.finish([job.stem for job in jobs])
-    finally:
-        tables.close()
+    shown = False if callable(progress) else progress  # a callable gets the events, not a bar
+    with progress_callback(shown, total=len(jobs), unit="scan", desc="batch") as on_done:
+        tables = _Tables(out)
+        try:
+            todo = []
+            for job in jobs:
+                kept = _existing_result(job, settings) if resume else None
+                if kept is None:
+                    todo.append(job)
+                else:
+                    record(job, {"status": "skipped", "row": _row(job, "skipped", None, kept)})
+            engine = _process_pool if scheduler is None else _dask
+            engine(todo, settings, workers, scheduler, retries, record)
+            summary, errors = tables.finish([job.stem for job in jobs])
+        finally:
+            tables.close()
     return BatchResult(
         len(jobs),
         counts["done"],

@@ -35,7 +35,8 @@ import numpy as np
 
 from . import __version__
 from .errors import GeomarkError, InputError
-from .estimate import METHODS
+from .estimate import DEFAULT_METHOD, METHODS
+from .label import PRESETS
 from .markers import MARKER_NAMES, MarkerSet
 
 #: Suffixes ``--out`` accepts for marker files (what :func:`geomark.export.write_marker_file`
@@ -110,8 +111,9 @@ def _parser():
     est.add_argument("scan", help="point cloud or mesh file")
     est.add_argument(
         "--method",
-        default="maier2011",
-        help=f"estimation method: {', '.join(METHODS)} (default maier2011; see 'geomark methods')",
+        default=DEFAULT_METHOD,
+        help=f"estimation method: {', '.join(METHODS)} (default {DEFAULT_METHOD}; see "
+        "'geomark methods')",
     )
     est.add_argument("--rng", type=_seed, default=0, help="random seed (default 0)")
     est.add_argument("--units", choices=["mm", "cm", "m"], help="declare the scan's units")
@@ -140,9 +142,17 @@ def _parser():
     synth = sub.add_parser("synth", help="generate synthetic subjects and scans (needs [synth])")
     synth.add_argument("--n", type=_positive, default=10, help="number of subjects")
     synth.add_argument("--out", required=True, help="output directory")
-    synth.add_argument("--seed", type=_seed, default=0)
+    synth.add_argument(
+        "--population",
+        choices=["caesar", "tune", "report"],
+        default="caesar",
+        help="pose span, shapes and scanner mix (geomark.synth.yardstick.POPULATIONS)",
+    )
+    synth.add_argument("--seed", type=_seed, help="default: the population's (0 for caesar)")
     synth.add_argument("--site", choices=["north_america", "italy", "netherlands"])
-    synth.add_argument("--scanner", choices=["wb4", "flash"], default="wb4")
+    synth.add_argument(
+        "--scanner", choices=["wb4", "flash"], help="default: the population's mix (caesar: wb4)"
+    )
     synth.add_argument("--jobs", type=_positive, default=1, help="parallel worker processes")
     synth.set_defaults(run=_synth)
 
@@ -158,7 +168,7 @@ def _parser():
     )
     batch.add_argument("--out", required=True, help="output folder")
     batch.add_argument(
-        "--method", default="maier2011", help="see 'geomark methods' (default maier2011)"
+        "--method", default=DEFAULT_METHOD, help=f"see 'geomark methods' (default {DEFAULT_METHOD})"
     )
     batch.add_argument("--workers", type=_positive, help="worker processes (default: the CPUs)")
     batch.add_argument(
@@ -194,7 +204,10 @@ def _parser():
     exp.add_argument("--out", required=True, help="report folder (reused: done scans are kept)")
     exp.add_argument("--runs", type=_positive, default=10, help="Monte-Carlo runs (default 10)")
     exp.add_argument(
-        "--methods", default="maier2011", help="comma-separated methods (default maier2011)"
+        "--methods",
+        default="maier2011",
+        help="comma-separated methods (default maier2011, the thesis' chapter 4; see "
+        "'geomark methods')",
     )
     exp.add_argument("--index", help="CSV of scan, gender[, site] for .lnd subjects")
     exp.add_argument("--jobs", type=_positive, default=1, help="worker processes")
@@ -208,6 +221,38 @@ def _parser():
     )
     exp.add_argument("--seed", type=_seed, default=0, help="seed of --synth (default 0)")
     exp.set_defaults(run=_experiment)
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="marker files against truth: error per marker, site and gender (thesis Table 9)",
+    )
+    ev.add_argument(
+        "estimates", nargs="+", metavar="ESTIMATE", help="marker JSON or CSV files (by stem)"
+    )
+    ev.add_argument(
+        "--truth",
+        required=True,
+        help="folder of <stem>.lnd or synth <stem>.json, or an index CSV (scan, gender[, site])",
+    )
+    ev.add_argument("--out", help="write the table here too (.csv, .md or .json)")
+    ev.set_defaults(run=_evaluate)
+
+    comp = sub.add_parser(
+        "compare",
+        help="segmenters side by side on the same scans: marker error, centres outside, spread",
+    )
+    comp.add_argument("scans", nargs="*", metavar="SCAN", help="scan files or folders of scans")
+    comp.add_argument(
+        "--segmenters", help="comma-separated, e.g. som,kmeans,lle,lr,forel (default: all)"
+    )
+    comp.add_argument("--truth", help="folder of <stem>.lnd files (default: beside the scans)")
+    comp.add_argument("--seeds", type=_positive, default=5, help="seeds 0..N-1 (default 5)")
+    comp.add_argument(
+        "--rules", choices=sorted(PRESETS), default="thesis", help="labelling rules preset"
+    )
+    comp.add_argument("--centres", type=_positive, default=22, help="centres (default 22)")
+    comp.add_argument("--out", help="write table.csv, table.md and a figure per scan here")
+    comp.set_defaults(run=_compare)
     return parser
 
 
@@ -335,6 +380,48 @@ def _experiment(args):
         print(f"{kind:<9} {path}")
 
 
+def _compare(args):
+    from .compare import compare_segmenters
+
+    out = _check_output_dir(args.out) if args.out is not None else None
+    names = None if args.segmenters is None else [n for n in args.segmenters.split(",") if n]
+    if names == []:
+        raise InputError(f"expected --segmenters as comma-separated names, got {args.segmenters!r}")
+    bar = _ProgressBar(True)
+    try:
+        result = compare_segmenters(
+            args.scans, names=names, truth=args.truth, seeds=range(args.seeds),
+            rules=args.rules, n_centres=args.centres,
+            progress=lambda done, total: bar.update({"count": done, "total": total}),
+        )  # fmt: skip
+    finally:
+        bar.close()
+    table = result.to_markdown()
+    print(table)
+    if out is None:
+        return
+    from .viz import plot_segmenter_comparison
+
+    with _writing("--out", out):
+        out.mkdir(parents=True, exist_ok=True)
+        result.write_csv(out / "table.csv")
+        (out / "table.md").write_text(table + "\n", encoding="utf-8")
+        for scan in result.scans:
+            plot_segmenter_comparison(scan, path=out / f"{scan.scan}.png")
+    print(f"wrote table.csv, table.md and {len(result.scans)} figures to {out}")
+
+
+def _evaluate(args):
+    from .evaluate import evaluate_files, format_evaluation, write_evaluation
+
+    out = _output_path("--out", args.out, (".csv", ".md", ".json"), *args.estimates)
+    result = evaluate_files(args.estimates, args.truth)
+    if out is not None:
+        with _writing("--out", out):
+            write_evaluation(result, out)
+    print(format_evaluation(result))
+
+
 def _methods(args):
     width = max(map(len, METHODS))
     for name, entry in METHODS.items():
@@ -356,6 +443,7 @@ def _synth(args):
         scanner=args.scanner,
         n_jobs=args.jobs,
         progress=sys.stderr is not None and sys.stderr.isatty(),
+        population=args.population,
     )
     print(f"wrote {len(outputs)} subjects to {out}")
 

@@ -240,6 +240,200 @@ def format_error_table(table, *, title=None, group="all"):
     return "\n".join(lines)
 
 
+def evaluate_markers(estimated, truth, *, sites=None, genders=None):
+    """Thesis Table 9 over many scans, per site and per gender, with the flags' summary.
+
+    Parameters
+    ----------
+    estimated, truth : sequence of MarkerSet
+        Pairs, as for :func:`error_table`.
+    sites, genders : sequence of str, optional
+        One label per pair; each gets its own rows.
+
+    Returns
+    -------
+    dict
+        ``errors`` and ``offsets`` (as :func:`error_table`), ``rows``
+        (those of ``"all"``, then of every site, then of every gender) and
+        ``flags`` (:func:`flag_summary`).
+    """
+    estimated, truth = list(estimated), list(truth)
+    table = error_table(estimated, truth, groups=sites)
+    rows = table["rows"]
+    if genders is not None:
+        by_gender = error_table(estimated, truth, groups=genders)
+        rows = rows + [row for row in by_gender["rows"] if row["group"] != "all"]
+    return {
+        "errors": table["errors"],
+        "offsets": table["offsets"],
+        "rows": rows,
+        "flags": flag_summary(estimated, table["errors"]),
+    }
+
+
+def evaluate_files(estimates, truth):
+    """Marker files against their truth: what ``geomark evaluate`` prints.
+
+    Parameters
+    ----------
+    estimates : sequence of str or Path
+        Marker JSON (or CSV) files as ``geomark estimate --out`` and
+        ``geomark batch`` write them. Each is matched to its truth by its
+        file's stem, or else by the stem of the scan it names.
+    truth : str or Path
+        A folder of truth files named by stem (CAESAR ``.lnd``, or
+        geomark.synth subject ``.json`` with gender and site), or an index
+        CSV (``scan, gender[, site]``, see
+        :func:`geomark.experiment.find_subjects`) whose rows' truth files lie
+        beside the scans they name.
+
+    Returns
+    -------
+    dict
+        :func:`evaluate_markers`' result, plus ``scans`` (the stems, in
+        order).
+
+    Raises
+    ------
+    InputError
+        An unreadable marker file, a scan evaluated twice, no truth for a
+        scan, or a truth that is neither a folder nor a CSV.
+    """
+    from pathlib import Path
+
+    from .experiment import read_index, subject_truth
+    from .io import read_markers
+
+    truth = Path(truth)
+    if truth.is_dir():
+        index = None
+    elif truth.suffix.lower() == ".csv" and truth.is_file():
+        index = read_index(truth)
+    else:
+        raise InputError(
+            f"expected --truth as a folder of truth files or an index CSV, got {truth}"
+        )
+    estimates = list(estimates)
+    if not estimates:
+        raise InputError("expected at least one marker file to evaluate, got none")
+    pairs, seen = [], {}
+    for path in estimates:
+        markers = read_markers(path)
+        stems = [Path(path).stem] + ([Path(markers.scan).stem] if markers.scan else [])
+        found = None
+        for stem in stems:
+            info = index.get(stem) if index is not None else {}
+            if info is not None:
+                found = subject_truth(info.get("base", truth / stem), info)
+            if found is not None:
+                break
+        if found is None:
+            where = f"the index {truth}" if index is not None else f"{truth}/"
+            raise InputError(
+                f"expected a truth file ({' or '.join(s + '.lnd/.json' for s in stems)}) in "
+                f"{where} for {path}, got none"
+            )
+        if stem in seen:
+            raise InputError(f"expected one marker file per scan, got {seen[stem]} and {path}")
+        seen[stem] = path
+        pairs.append((stem, markers, found))
+    sites = [site or "unknown" for *_, (_, _, site, _) in pairs]
+    genders = [
+        "male" if male else "female" if male is not None else "unknown"
+        for *_, (_, male, _, _) in pairs
+    ]
+    result = evaluate_markers(
+        [markers for _, markers, _ in pairs],
+        [found[0] for *_, found in pairs],
+        sites=sites if set(sites) != {"unknown"} else None,
+        genders=genders if set(genders) != {"unknown"} else None,
+    )
+    return result | {"scans": [stem for stem, *_ in pairs]}
+
+
+#: Columns of :func:`write_evaluation`'s CSV: a row's keys, then its bias split per axis.
+EVALUATION_COLUMNS = (
+    "group", "name", "n", "mean", "min", "max", "median", "variance", "coronal_mean",
+    "coronal_median", "bias_left", "bias_back", "bias_up", "thesis",
+)  # fmt: skip
+
+
+def format_evaluation(result):
+    """:func:`evaluate_files`' result as plain text: one table per group, then the flags."""
+    lines = [f"{len(result['scans'])} scans; errors in mm (variance mm²)"]
+    head = (
+        f"{'marker':<15}{'n':>5}{'mean':>8}{'min':>8}{'max':>8}{'median':>8}{'var':>8}"
+        f"{'coronal':>9}   {'bias left / back / up':<22}{'thesis':>8}"
+    )
+    group = None
+    for row in result["rows"]:
+        if row["group"] != group:
+            group = row["group"]
+            lines += ["", f"[{group}]", head]
+        bias = " / ".join(f"{v:+.1f}" for v in row["bias"])
+        lines.append(
+            f"{row['name']:<15}{row['n']:>5}{row['mean']:>8.1f}{row['min']:>8.1f}"
+            f"{row['max']:>8.1f}{row['median']:>8.1f}{row['variance']:>8.0f}"
+            f"{row['coronal_mean']:>9.1f}   {bias:<22}{row['thesis']:>8}"
+        )
+    flags = result["flags"]
+    lines += [
+        "",
+        f"flags: {flags['gross']} markers > {GROSS_ERROR_MM:g} mm off, "
+        f"{_share(flags['gross_flagged'])} of them flagged; {flags['far']} > "
+        f"{FAR_ERROR_MM:g} mm, {flags['far_unflagged']} of them unflagged; {flags['good']} < "
+        f"{GOOD_ERROR_MM:g} mm, {_share(flags['good_flagged'])} of them flagged",
+    ]
+    return "\n".join(lines)
+
+
+def write_evaluation(result, path):
+    """Write :func:`evaluate_files`' result as CSV, markdown or JSON, by suffix.
+
+    CSV: one row per group and marker (:data:`EVALUATION_COLUMNS`); markdown:
+    :func:`format_error_table` per group and the flags; JSON: the rows,
+    flags and scans. Written whole or not at all.
+    """
+    import csv
+    import io
+    import json
+    from pathlib import Path
+
+    from .io import _write_atomic
+    from .markers import to_jsonable
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".json":
+        keep = ("scans", "rows", "flags")
+        text = json.dumps(to_jsonable({k: result[k] for k in keep}), indent=1)
+    elif suffix == ".md":
+        groups = dict.fromkeys(row["group"] for row in result["rows"])
+        text = "\n\n".join(
+            format_error_table(result, title=f"{group}: error to truth", group=group)
+            for group in groups
+        )
+        text += "\n\n" + format_evaluation(result).splitlines()[-1] + "\n"
+    else:
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(EVALUATION_COLUMNS)
+        for row in result["rows"]:
+            values = row | dict(zip(("bias_left", "bias_back", "bias_up"), row["bias"]))
+            writer.writerow(
+                [
+                    f"{v:.3f}" if isinstance(v, float) else v
+                    for v in map(values.get, EVALUATION_COLUMNS)
+                ]
+            )
+        text = buffer.getvalue()
+    return _write_atomic(path, lambda f: f.write(text.encode("utf-8")), what="evaluation table")
+
+
+def _share(value):
+    return "-" if not np.isfinite(value) else f"{100 * value:.0f} %"
+
+
 def _row(name, group, errors, coronal, offsets):
     present = np.isfinite(errors)
     errors, coronal, offsets = errors[present], coronal[present], offsets[present]

@@ -2,8 +2,9 @@
 
 For every subject (a scan with its truth: a :mod:`geomark.synth` subject's
 JSON, or CAESAR-style ``.lnd`` landmarks beside the scan) and every method:
-one estimate, seeded from the subject's name, and a Monte Carlo of ``runs``
-estimates (:mod:`geomark.montecarlo`). From those, the analogues of the
+a Monte Carlo of ``runs`` runs seeded from the subject's name
+(:mod:`geomark.montecarlo`) and, made beside it, the method's estimate of
+the scan with the same seed. From those, the analogues of the
 thesis' tables: marker errors (Table 9, per site and gender, with bias and
 flags), gender classification in the four cases of Tables 10–13 with
 several classifiers and the ANSUR II ceiling, Monte-Carlo spread and the
@@ -23,9 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ._parallel import map_in_processes
+from ._parallel import map_in_processes, progress_callback
 from .errors import GeomarkError, InputError
 from .markers import MARKER_NAMES, MarkerSet, to_jsonable
+from .units import mm_per_unit
 
 #: Scan suffixes looked for in a folder of subjects.
 SCAN_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
@@ -82,35 +84,54 @@ def find_subjects(folder, *, index=None):
     InputError
         No folder, or no scan with truth in it.
     """
-    from .io import read_json, read_landmarks
-    from .truth import truth_markers
-
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"expected a folder of scans with truth, got {folder}")
-    extra = _read_index(index) if index is not None else {}
+    extra = read_index(index) if index is not None else {}
     subjects = []
     for scan in sorted(p for p in folder.iterdir() if p.suffix.lower() in SCAN_SUFFIXES):
-        info = extra.get(scan.stem, {})
-        synth = scan.with_suffix(".json")
-        landmarks = scan.with_suffix(".lnd")
-        if synth.is_file() and isinstance(data := read_json(synth), dict) and "truth" in data:
-            truth = MarkerSet.from_dict(data["truth"])
-            male = info.get("male", _male(data.get("gender")))
-            site = info.get("site", data.get("site"))
-            stature = data.get("stature")
-        elif landmarks.is_file():
-            truth = truth_markers(read_landmarks(landmarks), scan=scan.name)
-            male, site, stature = info.get("male"), info.get("site"), None
-        else:
-            continue
-        subjects.append(Subject(scan, truth, male, site, stature))
+        found = subject_truth(scan.with_suffix(""), extra.get(scan.stem, {}))
+        if found is not None:
+            subjects.append(Subject(scan, *found))
     if not subjects:
         raise InputError(
             f"expected scans with a truth file of the same stem (.json or .lnd) in {folder}, "
             "got none"
         )
     return subjects
+
+
+def subject_truth(base, info=None):
+    """The truth of one subject from the file beside its scan, or None when there is none.
+
+    Parameters
+    ----------
+    base : str or Path
+        The scan's path without its suffix: ``base.json`` (a geomark.synth
+        subject: truth, gender, site, stature) is read, else ``base.lnd``
+        (CAESAR landmarks: truth only).
+    info : dict, optional
+        ``male`` and ``site`` from an index (:func:`find_subjects`), which
+        win over the subject file's.
+
+    Returns
+    -------
+    (MarkerSet, bool or None, str or None, float or None) or None
+        Truth, male, site and truth stature (see :class:`Subject`).
+    """
+    from .io import read_json, read_landmarks
+    from .truth import truth_markers
+
+    base, info = Path(base), info or {}
+    synth, landmarks = base.with_name(base.name + ".json"), base.with_name(base.name + ".lnd")
+    if synth.is_file() and isinstance(data := read_json(synth), dict) and "truth" in data:
+        truth = MarkerSet.from_dict(data["truth"])
+        male = info.get("male", _male(data.get("gender")))
+        return truth, male, info.get("site", data.get("site")), data.get("stature")
+    if landmarks.is_file():
+        truth = truth_markers(read_landmarks(landmarks), scan=base.name)
+        return truth, info.get("male"), info.get("site"), None
+    return None
 
 
 def run_experiment(subjects, out_dir, *, methods=("maier2011",), runs=10, n_jobs=1, progress=None):
@@ -127,8 +148,11 @@ def run_experiment(subjects, out_dir, *, methods=("maier2011",), runs=10, n_jobs
         Monte-Carlo runs per subject (thesis: 10), at least 2.
     n_jobs : int
         Worker processes; subjects are spread over them.
-    progress : callable, optional
-        Called with (done, total) after every subject.
+    progress : bool, callable or None
+        ``True``: a bar on stderr with rate and ETA (tqdm's; a counter line
+        without tqdm); a callable: called with (done, total) after every
+        subject and method; ``None`` (default): a bar when stderr is a
+        terminal; ``False``: nothing.
 
     Returns
     -------
@@ -148,9 +172,10 @@ def run_experiment(subjects, out_dir, *, methods=("maier2011",), runs=10, n_jobs
         (out_dir / "runs" / method).mkdir(parents=True, exist_ok=True)
         for subject in subjects:
             path = out_dir / "runs" / method / f"{subject.name}.json"
-            if not _valid_result(path, runs):
+            if not _valid_result(path, runs, method_fingerprint(method)):
                 jobs.append((str(subject.scan), method, int(runs), str(path)))
-    map_in_processes(_one, [(job,) for job in jobs], n_jobs, on_done=progress)
+    with progress_callback(progress, total=len(jobs), unit="subject", desc="experiment") as on_done:
+        map_in_processes(_one, [(job,) for job in jobs], n_jobs, on_done=on_done)
     return {
         method: [_load(out_dir / "runs" / method / f"{subject.name}.json") for subject in subjects]
         for method in methods
@@ -172,9 +197,8 @@ def summarise(subjects, results, *, cv=10, classifiers=("lda",), rng=0):
         ceiling of each classifier).
     """
     from .classify import ansur_ceiling, thesis_cases
-    from .evaluate import error_table, flag_summary
+    from .evaluate import evaluate_markers
     from .features import segment_features
-    from .units import mm_per_unit
 
     summary = {"methods": {}, "ansur": {c: ansur_ceiling(classifier=c, cv=cv) for c in classifiers}}
     for method, records in results.items():
@@ -190,16 +214,15 @@ def summarise(subjects, results, *, cv=10, classifiers=("lda",), rng=0):
         genders = [
             "male" if s.male else "female" if s.male is not None else "unknown" for s, _ in ok
         ]
-        table = error_table(estimates, truths, groups=groups)
-        by_gender = error_table(estimates, truths, groups=genders)
+        table = evaluate_markers(estimates, truths, sites=groups, genders=genders)
         spread = np.median(
             [_monte_carlo(r).spread * mm_per_unit(r["units"]) for _, r in ok], axis=0
         )
         entry = {
             "normality": _normality([r["runs"] for _, r in ok]),
-            "errors": table["rows"] + [row for row in by_gender["rows"] if row["group"] != "all"],
+            "errors": table["rows"],
             "error_matrix": table["errors"],
-            "flags": flag_summary(estimates, table["errors"]),
+            "flags": table["flags"],
             "spread": dict(zip(MARKER_NAMES, spread.tolist())),
             "source": sorted({r["source"] for _, r in ok}),
             "failed": failed,
@@ -269,8 +292,12 @@ def subject_seed(name):
 
 
 def _one(job):
-    """Estimate one subject with one method and its Monte Carlo; write the result."""
-    from .estimate import estimate_markers
+    """One subject with one method: its estimate and Monte Carlo; the result written.
+
+    The estimate is the one the Monte Carlo makes (seeded from the subject's
+    name: run 0, or the mean of the first runs for a method that averages
+    them), so nothing is estimated twice.
+    """
     from .io import _write_atomic, read_scan
     from .montecarlo import monte_carlo
 
@@ -278,9 +305,8 @@ def _one(job):
     name = Path(scan_path).stem
     try:
         scan = read_scan(scan_path)
-        seed = subject_seed(name)
-        markers = estimate_markers(scan, method=method, rng=seed)
-        mc = monte_carlo(scan, runs=runs, rng=seed, method=method)
+        mc = monte_carlo(scan, runs=runs, rng=subject_seed(name), method=method, progress=False)
+        markers = mc.estimate
         record = {
             "name": name,
             "markers": markers.to_array().tolist(),
@@ -289,20 +315,42 @@ def _one(job):
             "units": markers.units,
             "runs": mc.runs.tolist(),
             "source": mc.source,
+            "method_fingerprint": method_fingerprint(method),
         }
     except GeomarkError as exc:
-        record = {"name": name, "error": " ".join(str(exc).split())}
+        record = {
+            "name": name,
+            "error": " ".join(str(exc).split()),
+            "method_fingerprint": method_fingerprint(method),
+        }
     _write_atomic(Path(out), lambda f: f.write(json.dumps(record).encode("utf-8")), what="result")
 
 
-def _valid_result(path, runs):
+def _valid_result(path, runs, fingerprint):
     if not path.is_file():
         return False
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
+    if record.get("method_fingerprint") != fingerprint:
+        return False  # made by another method of that name (renamed, or its preset changed)
     return "error" in record or len(record.get("runs", ())) == runs
+
+
+def method_fingerprint(method):
+    """A short hash of what a method's estimator is set to: a stored result made
+    under the same name by other settings is not reused.
+
+    >>> method_fingerprint("maier2011") == method_fingerprint("maier2011")
+    True
+    """
+    from .estimate import METHODS
+
+    entry = METHODS[method]
+    preset = entry.estimator(**entry.params).get_params(deep=False)
+    text = f"{entry.estimator.__qualname__}{sorted(preset.items(), key=lambda kv: kv[0])!r}"
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
 def _load(path):
@@ -331,7 +379,16 @@ def _male(gender):
     raise InputError(f"expected gender male or female, got {gender!r}")
 
 
-def _read_index(path):
+def read_index(path):
+    """An index CSV of subjects (see :func:`find_subjects`) by scan stem.
+
+    Returns
+    -------
+    dict of str to dict
+        Per stem: ``male``, ``site`` when given, and ``base``: the row's scan
+        path without its suffix, relative to the index's folder (where its
+        truth file is looked for by :func:`subject_truth`).
+    """
     path = Path(path)
     try:
         with open(path, encoding="utf-8", newline="") as f:
@@ -341,7 +398,10 @@ def _read_index(path):
     if not rows or not {"scan", "gender"} <= set(rows[0]):
         raise InputError(f"expected index columns scan, gender[, site] in {path}")
     return {
-        Path(row["scan"]).stem: {"male": _male(row["gender"])}
+        Path(row["scan"]).stem: {
+            "male": _male(row["gender"]),
+            "base": (path.parent / row["scan"]).with_suffix(""),
+        }
         | ({"site": row["site"]} if row.get("site") else {})
         for row in rows
     }
@@ -450,6 +510,8 @@ def write_report(subjects, results, summary, out_dir):
                 path = out_dir / "figures" / f"{method}_mahalanobis_{label.split()[-1]}.png"
                 viz.plot_mahalanobis(distances, title=f"{method}: Mahalanobis {label}", path=path)
                 figures.append((f"{method}: Mahalanobis distances {label}", path))
+        for label, (subject, record) in _example_subjects(subjects, records).items():
+            figures += _run_figures(method, label, subject, record, out_dir / "figures")
     sections.append(
         (
             "Real-data ceiling: the 12 features measured on ANSUR II",
@@ -497,6 +559,39 @@ def _mahalanobis(subjects, records):
         empty = np.full((0, len(MARKER_NAMES)), np.nan)
         return empty, empty
     return tuple(np.concatenate(side) for side in zip(*pairs))
+
+
+def _example_subjects(subjects, records):
+    """The subjects whose Monte-Carlo runs spread most and a median one, by label."""
+    done = [(s, r) for s, r in zip(subjects, records) if "error" not in r]
+    if not done:
+        return {}
+    spread = [_monte_carlo(r).spread.mean() * mm_per_unit(r["units"]) for _, r in done]
+    order = np.argsort(spread, kind="stable")
+    picked = {"largest spread": done[order[-1]], "median spread": done[order[len(order) // 2]]}
+    if picked["largest spread"][0] is picked["median spread"][0]:
+        del picked["median spread"]
+    return picked
+
+
+def _run_figures(method, label, subject, record, folder):
+    """Figures of one subject's Monte-Carlo runs (thesis Figs. 45–48): (title, path) pairs."""
+    from . import viz
+    from .io import read_scan
+
+    mc = _monte_carlo(record)
+    mean = float(mc.spread.mean() * mm_per_unit(mc.units))
+    common = dict(truth=subject.truth, frame=record["frame"], units=record["units"])
+    title = f"{method}, {subject.name} ({label}: mean spread {mean:.1f} mm), {len(mc.runs)} runs"
+    histograms = folder / f"{method}_runs_{subject.name}.png"
+    viz.plot_run_histograms(mc.runs, title=title, path=histograms, **common)
+    over = folder / f"{method}_runs_over_{subject.name}.png"
+    points = read_scan(subject.scan).points
+    viz.plot_runs_over_projection(points, mc.runs, title=title, path=over, **common)
+    return [
+        (f"{method}: Monte-Carlo runs of {subject.name}, {label} (thesis Figs. 45–47)", histograms),
+        (f"{method}: the runs of {subject.name} over the scan (thesis Fig. 48)", over),
+    ]
 
 
 def _monte_carlo(record):

@@ -244,6 +244,147 @@ def plot_mahalanobis(distances, *, dims=3, title="", path=None):
     )  # fmt: skip
 
 
+def plot_run_histograms(runs, *, truth=None, frame=None, units="mm", title="", path=None):
+    """Each marker's Monte-Carlo runs in the coronal plane around their mean (thesis Figs. 45–47).
+
+    One panel per marker, seen from the front (the subject's left to the
+    right, up up), in mm from the runs' mean: a 2-D histogram of the runs
+    (their dots when fewer than :data:`MIN_HISTOGRAM_RUNS`), the mean (+)
+    and the truth (×; an arrow at the panel's edge with its distance when it
+    lies outside). The title gives the RMS spread in the plane and along the
+    depth (back).
+
+    Parameters
+    ----------
+    runs : (r, 13, 3) float
+        The runs' markers in the scan's frame and ``units``
+        (:attr:`geomark.montecarlo.MonteCarlo.runs`).
+    truth : MarkerSet, optional
+        The scan's truth, in its frame.
+    frame : dict, optional
+        The markers' frame (``MarkerSet.frame``): its ``rotation`` turns the
+        scan's axes into the body's (left, back, up); without one the scan is
+        taken to be in the CAESAR frame.
+    units : str
+        Units of ``runs``.
+    title : str
+    path : str or os.PathLike, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    body = _body_axes(frame)
+    runs = body(np.asarray(runs, dtype=np.float64), units)
+    mean = runs.mean(axis=0)
+    true = None if truth is None else body(truth.to_array(), truth.units) - mean
+    fig, axes = _marker_grid()
+    for m, (ax, name) in enumerate(zip(axes, MARKER_NAMES)):
+        offsets = runs[:, m] - mean[m]
+        coronal = offsets[:, [0, 2]]
+        reach = max(float(np.abs(coronal).max()) * 1.25, 1.0)
+        if len(runs) >= MIN_HISTOGRAM_RUNS:
+            edges = np.linspace(-reach, reach, 16)
+            ax.hist2d(coronal[:, 0], coronal[:, 1], bins=[edges, edges], cmap="Blues")
+        else:
+            ax.plot(coronal[:, 0], coronal[:, 1], "o", c="tab:blue", ms=4, alpha=0.6, mew=0)
+        ax.plot(0.0, 0.0, "+", c="k", ms=12, mew=1.5)
+        if true is not None and np.isfinite(true[m]).all():
+            _draw_truth(ax, true[m][[0, 2]], reach)
+        ax.set_xlim(-reach, reach)
+        ax.set_ylim(-reach, reach)
+        ax.set_aspect("equal")
+        spread = np.sqrt((coronal**2).sum(axis=1).mean())
+        depth = np.sqrt((offsets[:, 1] ** 2).mean())
+        ax.set_title(f"{name.replace('_', ' ')}: {spread:.1f} mm (depth {depth:.1f})", fontsize=9)
+    key = axes[len(MARKER_NAMES)]
+    key.plot([], [], "+", c="k", ms=12, mew=1.5, label="mean of the runs")
+    key.plot([], [], "x", c="tab:red", ms=9, mew=2, label="truth (→: outside the panel)")
+    if len(runs) >= MIN_HISTOGRAM_RUNS:
+        key.plot([], [], "s", c="tab:blue", ms=9, label="runs (darker: more)")
+    else:
+        key.plot([], [], "o", c="tab:blue", ms=5, alpha=0.6, label="a run")
+    key.legend(loc="center", fontsize="medium", frameon=False)
+    axes[10].set_ylabel("up (mm from the mean)")
+    title = title or f"{len(runs)} Monte-Carlo runs"
+    return _finish_grid(fig, axes, "subject's left (mm from the mean)", title, path)
+
+
+def plot_runs_over_projection(
+    points, runs, *, truth=None, frame=None, units="mm", title="", path=None
+):
+    """The Monte-Carlo runs over the scan seen from the front (thesis Fig. 48).
+
+    The scan's points projected on the coronal plane (grey), every run's
+    markers (a colour per marker), their means (+) and the truth (×), in mm
+    of the body's frame (the subject's left to the right).
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        The scan's points, in its frame and ``units``.
+    runs, truth, frame, units, title, path
+        As for :func:`plot_run_histograms`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    body = _body_axes(frame)
+    points = np.asarray(points, dtype=np.float64)
+    shown = body(points[:: max(1, len(points) // MAX_PLOT_POINTS)], units)
+    runs = body(np.asarray(runs, dtype=np.float64), units)
+    fig = Figure(figsize=(6.5, 9.0), layout="constrained")
+    ax = fig.subplots()
+    ax.scatter(shown[:, 0], shown[:, 2], s=0.3, c="0.8", linewidths=0, rasterized=True)
+    for m in range(len(MARKER_NAMES)):
+        ax.plot(runs[:, m, 0], runs[:, m, 2], "o", c=f"C{m % 10}", ms=3, alpha=0.5, mew=0)
+    mean = runs.mean(axis=0)
+    ax.plot(mean[:, 0], mean[:, 2], "+", c="k", ms=9, mew=1.2, label="mean of the runs")
+    if truth is not None:
+        true = body(truth.to_array(), truth.units)
+        ax.plot(true[:, 0], true[:, 2], "x", c="tab:red", ms=7, mew=1.5, label="truth")
+    for name, (x, _, z) in zip(MARKER_NAMES, mean):
+        ax.annotate(name.replace("_", " "), (x, z), fontsize=6, xytext=(4, 2),
+                    textcoords="offset points")  # fmt: skip
+    ax.set_aspect("equal")
+    ax.set_xlabel("subject's left (mm)")
+    ax.set_ylabel("up (mm)")
+    ax.legend(loc="lower right", fontsize="small", framealpha=0.8)
+    ax.set_title(title or f"{len(runs)} Monte-Carlo runs over the scan")
+    if path is not None:
+        fig.savefig(path, dpi=100)
+    return fig
+
+
+#: Fewer Monte-Carlo runs than this are drawn as dots, not as a 2-D histogram.
+MIN_HISTOGRAM_RUNS = 30
+
+
+def _body_axes(frame):
+    """A function turning scan coordinates in some units into mm along left, back, up."""
+    from .units import mm_per_unit
+
+    rotation = None if not frame or frame.get("rotation") is None else frame["rotation"]
+    rotation = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)
+    return lambda xyz, units: (xyz * mm_per_unit(units)) @ rotation.T
+
+
+def _draw_truth(ax, offset, reach):
+    """The truth at ``offset`` (mm) from the mean; at the edge with its distance when outside."""
+    distance = float(np.linalg.norm(offset))
+    if np.abs(offset).max() <= 0.92 * reach:
+        ax.plot(*offset, "x", c="tab:red", ms=9, mew=2)
+        return
+    edge = offset / np.abs(offset).max() * reach * 0.8
+    ax.annotate(
+        f"truth {distance:.0f} mm", xy=edge, xytext=edge * 0.35, fontsize=7, color="tab:red",
+        ha="center", arrowprops={"arrowstyle": "->", "color": "tab:red"},
+    )  # fmt: skip
+
+
 #: At most this many scan points are drawn by :func:`show3d` (a browser keeps
 #: ~30 k points interactive; a scan has ~250 k).
 MAX_3D_POINTS = 30_000
@@ -431,3 +572,69 @@ def _error_trace(go, estimated, true, errors):
         text=text,
         hovertemplate="%{text}<extra>error</extra>",
     )
+
+
+def plot_segmenter_comparison(comparison, *, path=None):
+    """The centres of every segmenter on one scan, a panel each (thesis Figs. 10 and 15).
+
+    Each panel shows the scan's projection (grey), its alpha hull (blue) and
+    the first seed's centres: inside the body as red dots, outside it (pruned
+    before labelling) as black crosses; its title the centres' count and the
+    segmenter's marker error (mean over the seeds) or why it failed.
+
+    Parameters
+    ----------
+    comparison : geomark.compare.ScanComparison
+        One scan of :func:`geomark.compare.compare_segmenters`.
+    path : str or os.PathLike, optional
+        Write the figure there (PNG, PDF, ... by suffix).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    results = list(comparison.results.values())
+    shown = comparison.points2d
+    centres = [r.runs[0].centres for r in results if r.runs[0].centres is not None]
+    drawn = np.vstack([shown, *centres])
+    low, high = drawn.min(axis=0), drawn.max(axis=0)
+    margin = 0.04 * (high - low).max()
+    low, high = low - margin, high + margin
+    # panels as tall as the drawn extent asks at their width, plus room for the titles
+    width = 2.6
+    height = width * (high[0] - low[0]) / (high[1] - low[1])
+    fig = Figure(figsize=(width * len(results) + 0.6, height + 1.6), layout="constrained")
+    axes = fig.subplots(1, len(results), sharex=True, sharey=True, squeeze=False)[0]
+    axes[0].set_xlim(low[1], high[1])
+    axes[0].set_ylim(low[0], high[0])
+    for ax, result in zip(axes, results):
+        ax.scatter(shown[:, 1], shown[:, 0], s=0.3, c="0.75", linewidths=0, rasterized=True)
+        _draw_hull(ax, comparison.hull.polygon, lw=0.7)
+        run = result.runs[0]
+        title = result.segmenter
+        if run.centres is None:
+            title += "\nfailed"
+        else:
+            inside, outside = run.centres[~run.outside], run.centres[run.outside]
+            ax.plot(inside[:, 1], inside[:, 0], "o", c="tab:red", ms=5, label="inside")
+            ax.plot(outside[:, 1], outside[:, 0], "x", c="k", ms=8, mew=2, label="outside")
+            title += f"\n{len(run.centres)} centres, {len(outside)} outside"
+        if np.isfinite(result.error):
+            title += f"\nerror {result.error:.0f} mm"
+        elif run.failure:
+            title += "\n" + run.failure.partition(":")[0]
+        ax.set_title(title, fontsize="medium")
+        ax.set_aspect("equal")
+        ax.set_xlabel("lateral (+ left)")
+    axes[0].set_ylabel("normalised height")
+    axes[0].legend(loc="upper left", fontsize="small", framealpha=0.8)
+    seeds = len(results[0].runs)
+    fig.suptitle(
+        f"{comparison.scan}: centres of seed {results[0].runs[0].seed}; "
+        f"errors are the mean over {seeds} seed{'s' * (seeds > 1)}"
+    )
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig

@@ -206,7 +206,7 @@ def test_cli_batch_reads_a_manifest_logs_json_lines_and_reports_failures(scans, 
         ("1001", "female", "italy"), ("1002", "male", "italy"),
     ]  # fmt: skip
     assert json.loads((out / SETTINGS_FILE).read_text()) == {
-        "method": "maier2011",
+        "method": "skeleton",
         "runs": 1,
         "seed": 0,
         "max_points": 1_000_000,

@@ -106,3 +106,27 @@ def test_flag_summary_counts_caught_and_missed_gross_errors():
     assert summary["good"] == 23 and summary["good_flagged"] == 0.0
     with pytest.raises(InputError, match="errors"):
         flag_summary([flagged], errors)
+
+
+def test_evaluate_markers_rows_all_then_sites_then_genders():
+    from geomark.evaluate import evaluate_markers, format_evaluation
+
+    truth = [MarkerSet.from_array(np.zeros((13, 3))) for _ in range(4)]
+    # 10, 20, 30, 40 mm off along "up" (z), every marker of a scan alike
+    estimated = [
+        MarkerSet.from_array(np.tile([0.0, 0.0, 10.0 * (k + 1)], (13, 1))) for k in range(4)
+    ]
+    result = evaluate_markers(
+        estimated, truth, sites=["a", "b", "a", "b"], genders=["male", "male", "female", "male"]
+    )
+    groups = list(dict.fromkeys(row["group"] for row in result["rows"]))
+    assert groups == ["all", "a", "b", "female", "male"]
+    means = {row["group"]: row["mean"] for row in result["rows"] if row["name"] == "all"}
+    assert means == pytest.approx({"all": 25.0, "a": 20.0, "b": 30.0, "female": 30.0,
+                                   "male": 70 / 3})  # fmt: skip
+    head = next(r for r in result["rows"] if r["group"] == "all" and r["name"] == "head")
+    assert head["bias"] == pytest.approx([0.0, 0.0, 25.0]) and head["coronal_mean"] == 25.0
+    # 10 and 20 mm are good markers (< 25), 30 and 40 neither good nor gross
+    assert result["flags"]["good"] == 26 and result["flags"]["gross"] == 0
+    text = format_evaluation(result | {"scans": ["s0", "s1", "s2", "s3"]})
+    assert text.startswith("4 scans") and "[female]" in text

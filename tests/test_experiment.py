@@ -64,9 +64,30 @@ def test_every_subject_gets_an_estimate_and_its_monte_carlo(experiment):
     records = results["maier2011"]
     assert len(records) == 19 and calls[-1] == (19, 19)
     good, bad = records[:18], records[18]
-    assert all(r["runs"].shape == (2, 13, 3) and r["source"] == "bootstrap" for r in good)
+    assert all(r["runs"].shape == (2, 13, 3) for r in good)
+    assert len({r["source"] for r in good}) == 1 and good[0]["source"] in ("seeds", "bootstrap")
     assert "error" in bad and "\n" not in bad["error"]
     assert (out / "runs" / "maier2011" / "s99.json").is_file()
+
+
+def test_the_estimate_is_the_monte_carlos_own(experiment):
+    """Seeded from the subject's name, the estimate the Monte Carlo makes is the
+    subject's, and the method's own: one estimate fewer per subject, nothing else changed."""
+    from geomark.estimate import estimate_markers
+    from geomark.io import read_scan
+    from geomark.montecarlo import monte_carlo
+
+    subjects, results, _, _ = experiment
+    record = results["maier2011"][0]
+    scan = read_scan(subjects[0].scan)
+    mc = monte_carlo(
+        scan, runs=2, rng=subject_seed(subjects[0].name), method="maier2011", progress=False
+    )
+    np.testing.assert_array_equal(record["markers"], mc.estimate.to_array())
+    np.testing.assert_array_equal(record["runs"], mc.runs)
+    assert record["flags"] == mc.estimate.flags and record["source"] == mc.source
+    own = estimate_markers(scan, method="maier2011", rng=int(mc.seeds[0]))
+    np.testing.assert_allclose(record["markers"], own.to_array(), rtol=0, atol=1e-9)
 
 
 def test_a_rerun_reuses_what_is_done(experiment):
@@ -79,6 +100,18 @@ def test_a_rerun_reuses_what_is_done(experiment):
     np.testing.assert_array_equal(again["maier2011"][0]["runs"], results["maier2011"][0]["runs"])
 
 
+def test_a_result_of_another_method_by_that_name_is_made_again(experiment):
+    subjects, results, out, _ = experiment
+    path = out / "runs" / "maier2011" / "s01.json"
+    record = json.loads(path.read_text())
+    path.write_text(json.dumps(record | {"method_fingerprint": "renamed-since"}))
+    calls = []
+    again = run_experiment(subjects, out, runs=2, progress=lambda d, t: calls.append((d, t)))
+    assert calls == [(1, 1)]  # that subject alone
+    assert json.loads(path.read_text())["method_fingerprint"] == record["method_fingerprint"]
+    np.testing.assert_array_equal(again["maier2011"][1]["runs"], results["maier2011"][1]["runs"])
+
+
 def test_summary_tables(experiment):
     subjects, results, _, _ = experiment
     summary = summarise(subjects, results, cv=6)
@@ -88,7 +121,8 @@ def test_summary_tables(experiment):
     overall = next(r for r in entry["errors"] if r["group"] == "all" and r["name"] == "all")
     assert overall["n"] == 18 * 13 and 0 < overall["mean"] < 60
     assert entry["failed"] == [("s99", results["maier2011"][18]["error"])]
-    assert entry["source"] == ["bootstrap"] and all(v > 0 for v in entry["spread"].values())
+    assert entry["source"] in (["bootstrap"], ["seeds"])
+    assert all(v > 0 for v in entry["spread"].values())
     rows = entry["classification"]["lda"]
     # nine subjects a site are too few for six folds of more than 12: only "all"
     assert {(row["case"], row["site"]) for row in rows} == {
@@ -128,6 +162,17 @@ def test_report_files_hold_the_tables_and_figures(experiment, tmp_path):
     assert html.count("<table>") == markdown.count("\n## ") - html.count("<img")
     for src in re.findall(r"src='([^']+)'", html):
         assert (tmp_path / src).stat().st_size > 10_000  # a drawn PNG
+    # the Monte-Carlo figures of the subject whose runs spread most and a median one
+    spread = [
+        np.sqrt(((r["runs"] - r["runs"].mean(axis=0)) ** 2).sum(axis=2).mean(axis=0)).mean()
+        for r in results["maier2011"][:18]
+    ]
+    widest, median = f"s{np.argmax(spread):02d}", f"s{np.argsort(spread)[9]:02d}"
+    for name in (widest, median):
+        assert f"figures/maier2011_runs_{name}.png" in markdown
+        assert f"figures/maier2011_runs_over_{name}.png" in markdown
+    assert markdown.count("](figures/maier2011_runs_over_") == 2
+    assert f"{widest}, largest spread" in markdown
     with open(paths["csv"], newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 18 * 13 + 1
@@ -183,3 +228,24 @@ def test_the_experiment_command_refuses_bad_choices(population, tmp_path, capsys
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and message in err
     assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())
+
+
+def test_progress_bars_on_stderr_with_and_without_tqdm(capsys, monkeypatch):
+    import sys
+
+    from geomark._parallel import progress_callback
+
+    def count_to_three(progress):
+        with progress_callback(progress, total=3, unit="subject", desc="exp") as on_done:
+            if on_done is not None:
+                for done in (1, 2, 3):
+                    on_done(done, 3)
+        return capsys.readouterr().err
+
+    # stderr is no terminal here: a bar only when asked
+    assert count_to_three(None) == "" and count_to_three(False) == ""
+    assert "exp: 100%" in count_to_three(True)
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # tqdm not installed
+    line = count_to_three(True)
+    assert line.startswith("\rexp: 1/3 subjects")
+    assert "3/3 subjects" in line and "subjects/s, ETA 0 s" in line and line.endswith("\n")

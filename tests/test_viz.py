@@ -21,7 +21,7 @@ def test_plot_stages_draws_the_thesis_panels(stages_and_truth, tmp_path):
     fig = plot_stages(stages, truth=truth, path=path)
     assert [ax.get_title() for ax in fig.axes] == list(PANELS)
     assert "error vs truth: mean" in fig.get_suptitle()
-    assert fig.get_suptitle().startswith("maier2011 ")
+    assert fig.get_suptitle().startswith("skeleton ")
     assert path.stat().st_size > 10_000
     with open(path, "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
