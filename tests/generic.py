@@ -71,6 +71,18 @@ def run_cli(*args, check=False):
     return proc
 
 
+def run_main(capfd, argv):
+    """Run ``geomark ARGV`` in this process: (exit code, stdout, stderr)."""
+    from geomark import cli
+
+    try:
+        code = cli.main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse
+        code = exc.code
+    out, err = capfd.readouterr()
+    return code, out, err
+
+
 def rotation_z(degrees):
     """(3, 3) rotation about the vertical."""
     c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))

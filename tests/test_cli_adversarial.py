@@ -18,7 +18,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from generic import SAMPLES, constructed_landmarks
+from generic import SAMPLES, constructed_landmarks, run_main
 
 import geomark
 from geomark import cli
@@ -350,16 +350,6 @@ def _scan_cases(command):
         pytest.param(name, make, phrase, id=f"{command}-{name}", marks=_xfail(f"{command}-{name}"))
         for name, (make, phrase) in BAD_SCANS.items()
     ]
-
-
-def run_main(capfd, argv):
-    """Run ``geomark ARGV`` in this process: (exit code, stdout, stderr)."""
-    try:
-        code = cli.main([str(a) for a in argv])
-    except SystemExit as exc:  # argparse
-        code = exc.code
-    out, err = capfd.readouterr()
-    return code, out, err
 
 
 def assert_one_error_line(code, out, err, phrase):
@@ -812,7 +802,14 @@ def test_synth_passes_its_options_on_and_shows_no_bar_off_a_terminal(capfd, dirs
     argv = ["synth", "--n", "3", "--out", out, "--seed", "7", "--jobs", "2", "--site", "italy"]
     code, stdout, err = run_main(capfd, argv)
     assert (code, stdout, err) == (0, f"wrote 3 subjects to {out}\n", "")
-    kwargs = {"seed": 7, "site": "italy", "scanner": "wb4", "n_jobs": 2, "progress": False}
+    kwargs = {
+        "seed": 7,
+        "site": "italy",
+        "scanner": None,  # the population's
+        "n_jobs": 2,
+        "progress": False,
+        "population": "caesar",
+    }
     assert calls == [(3, out, kwargs)]
 
 
