@@ -454,3 +454,147 @@ def test_broad_shoulders_do_not_send_the_shoulders_to_the_head():
     for side in ("left", "right"):
         error = np.linalg.norm(markers[f"{side}_shoulder"] - truth[f"{side}_shoulder"])
         assert error < 60.0, (side, error)
+
+
+# --- yardstick populations and degradations (issue 11) ------------------------
+
+
+def test_caesar_pose_draws_are_unchanged():
+    # values drawn by sample_pose before the yardstick spans existed
+    pose = synth.sample_pose(0)
+    assert pose.feet_apart == 253.95734275277405
+    assert pose.arm_abduction == (28.198308923386925, 27.12726385680644)
+    assert pose.elbow_flexion == (6.506161913602179, 7.302044618221774)
+    assert pose.yaw == 1.9560000676952058
+    assert synth.sample_pose(7).to_dict() == {
+        "feet_apart": 379.4427601939151,
+        "arm_abduction": [26.203060821740902, 24.97015285495079],
+        "elbow_flexion": [2.4013302792898035, 6.988427563170095],
+        "yaw": 0.09021540389615773,
+    }
+    caesar = synth.POPULATIONS["caesar"]
+    assert caesar.default and caesar.seed == 0 and caesar.scanners == (("wb4", 1.0),)
+
+
+@pytest.mark.parametrize("name", ["tune", "report"])
+def test_span_poses_reach_the_real_scan_spans(name):
+    from geomark.synth.body import SPAN_RANGES
+
+    spec = SPAN_RANGES[name]
+    poses = [synth.sample_pose(i, name) for i in range(400)]
+    touch = np.array([p.touch for p in poses])
+    assert abs(touch.mean() - spec["hang"]) < 0.07
+    abduction = np.array([p.arm_abduction for p in poses])
+    assert abduction[touch].max() <= spec["hang_abduction"][1]
+    assert abduction[~touch].max() > 40.0 and np.percentile(abduction[~touch], 5) < 12.0
+    flexion = np.array([p.elbow_flexion for p in poses])
+    assert flexion[~touch].max() > 55.0 and flexion[~touch].min() < 3.0
+    feet = np.array([p.feet_apart for p in poses])
+    assert feet.min() < 120.0 and feet.max() > 430.0
+    for field in ("head_tilt", "head_turn", "lean"):
+        values = np.array([getattr(p, field) for p in poses])
+        assert values.min() < -0.8 * spec[field] and values.max() > 0.8 * spec[field]
+    assert np.array([p.protraction for p in poses]).max() > 0.9 * spec["protraction"][1]
+    assert np.array([p.shoulder_elevation for p in poses]).max() > 9.0
+
+
+def test_report_spans_are_wider_than_tune():
+    from geomark.synth.body import SPAN_RANGES
+
+    tune, report = SPAN_RANGES["tune"], SPAN_RANGES["report"]
+    for key, value in tune.items():
+        wide = report[key]
+        if isinstance(value, tuple) and key != "hang_abduction":
+            assert wide[0] <= value[0] and wide[1] > value[1], key
+        elif not isinstance(value, tuple):
+            assert wide >= value, key
+    specs = synth.POPULATIONS
+    assert specs["tune"].seed != specs["report"].seed
+    assert {n for n, _ in specs["report"].scanners} == {"wb4", "flash"}
+
+
+def test_protraction_brings_one_shoulder_forward(subjects):
+    from geomark.synth.body import Pose
+
+    man = subjects[0]
+    ref = synth.make_body(man.phenotype, man.local_changes, Pose())
+    fwd = synth.make_body(man.phenotype, man.local_changes, Pose(protraction=(15.0, 0.0)))
+    moved = fwd.joints["left_shoulder"] - ref.joints["left_shoulder"]
+    assert moved[1] < -15.0  # forwards is −y
+    right = fwd.joints["right_shoulder"], ref.joints["right_shoulder"]
+    np.testing.assert_allclose(*right, atol=1e-6)
+    # the arm keeps its direction
+    u, v = (b.joints["left_wrist"] - b.joints["left_shoulder"] for b in (ref, fwd))
+    assert np.degrees(np.arctan2(np.linalg.norm(np.cross(u, v)), u @ v)) < 0.5
+
+
+@pytest.fixture(scope="module")
+def tune_subject(tmp_path_factory):
+    """Subject 0 of the "tune" population with seed 6 (its arms hang), written."""
+    out = tmp_path_factory.mktemp("tune")
+    paths = synth.generate_population(1, out, seed=6, population="tune", progress=False)
+    return json.loads(paths[0]["json"].read_text())
+
+
+def test_hanging_arms_touch_the_thighs(tune_subject):
+    assert tune_subject["pose"]["touch"] is True
+    assert max(tune_subject["yardstick"]["hand_thigh_gap"]) <= 5.0
+    assert max(tune_subject["pose"]["arm_abduction"]) <= 8.0
+
+
+def test_tune_girths_move_to_the_ansur_persons(tune_subject, ansur):
+    from geomark.synth.body import LOCAL_RANGE
+    from geomark.synth.yardstick import GIRTHS
+
+    record = tune_subject["yardstick"]
+    assert record["population"] == "tune"
+    row = np.flatnonzero(ansur.subject_id == tune_subject["ansur_subject_id"])[0]
+    after = before = 0.0
+    for name, (_, knob) in GIRTHS.items():
+        assert record["ansur_girths"][name] == ansur.columns[name][row]
+        miss = abs(record["girths"][name] - record["ansur_girths"][name])
+        after += miss
+        before += abs(record["fitted_girths"][name] - record["ansur_girths"][name])
+        # matched within a few mm, unless anny's range stops the change
+        at_bound = abs(tune_subject["local_changes"][knob]) >= LOCAL_RANGE - 1e-9
+        assert miss < 20.0 or at_bound, name
+    assert after < before
+    assert tune_subject["scanner"]["scanner"] in ("wb4", "flash")
+
+
+def test_tune_subject_is_deterministic(tune_subject, tmp_path):
+    again = synth.generate_population(1, tmp_path, seed=6, population="tune", progress=False)
+    assert json.loads(again[0]["json"].read_text()) == tune_subject
+
+
+def test_unknown_population_is_rejected(tmp_path):
+    with pytest.raises(InputError, match="expected population from"):
+        synth.generate_population(1, tmp_path, population="casear", progress=False)
+    with pytest.raises(InputError, match="expected pose_range from"):
+        synth.sample_pose(0, "tuned")
+
+
+def test_degrade_scan_noise_outliers_and_forearm():
+    from geomark.synth.yardstick import degrade_scan
+
+    rng = np.random.default_rng(1)
+    points = rng.uniform(0.0, 1000.0, (20_000, 3))
+    noisy = degrade_scan(points, 0, noise=3.0)
+    assert abs((noisy - points).std() - 3.0) < 0.05
+    np.testing.assert_array_equal(noisy, degrade_scan(points, 0, noise=3.0))
+    assert not np.array_equal(noisy, degrade_scan(points, 1, noise=3.0))
+    bad = degrade_scan(points, 0, outliers=0.01)
+    changed = (bad != points).any(axis=1)
+    assert changed.sum() == 200
+    elbow, wrist = np.array([500.0, 500.0, 800.0]), np.array([500.0, 500.0, 500.0])
+    cut = degrade_scan(points, 0, remove=(elbow, wrist), radius=60.0)
+    # the kept points are exactly those farther than 60 mm from z 560..710 of the axis
+    radial = np.linalg.norm(points[:, :2] - 500.0, axis=1)
+    along = np.clip(points[:, 2], 560.0, 710.0)
+    far = np.hypot(radial, points[:, 2] - along) >= 60.0
+    np.testing.assert_array_equal(cut, points[far])
+    assert (~far).sum() > 20  # ~52 expected: 2.6e6 mm³ of a 1e9 mm³ cube
+    with pytest.raises(InputError):
+        degrade_scan(points, 0, noise=-1.0)
+    with pytest.raises(InputError):
+        degrade_scan(points[:, :2], 0)

@@ -29,9 +29,13 @@ from .generate import (
 )
 from .population import SITES, draw_person, fit_bodies
 from .scanner import scan_body
+from .yardstick import POPULATIONS, PopulationSpec, degrade_scan
 
 __all__ = [
+    "POPULATIONS",
     "SITES",
+    "PopulationSpec",
+    "degrade_scan",
     "Pose",
     "Subject",
     "draw_person",

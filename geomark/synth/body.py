@@ -92,6 +92,12 @@ class Pose:
     lean : float
         Sideways lean of everything above the pelvis (trunk, arms, head),
         degrees, positive towards the subject's left.
+    protraction : (2,) float
+        Each clavicle turned forwards about the vertical at its medial end,
+        degrees (left, right): rounded shoulders; the arm keeps its direction.
+    touch : bool
+        The arms hang so that the hands touch the thighs (the abduction is
+        lowered on the mesh until they do, see :func:`geomark.synth.make_subject`).
     """
 
     feet_apart: float = 300.0
@@ -102,6 +108,8 @@ class Pose:
     head_tilt: float = 0.0
     head_turn: float = 0.0
     lean: float = 0.0
+    protraction: tuple = (0.0, 0.0)
+    touch: bool = False
 
     def to_dict(self):
         """Plain JSON-able dict.
@@ -118,12 +126,14 @@ class Pose:
         for name in _PERTURBATIONS:
             value = getattr(self, name)
             if np.any(np.asarray(value) != 0.0):
-                out[name] = [float(v) for v in value] if isinstance(value, tuple) else float(value)
+                if isinstance(value, tuple):
+                    value = [float(v) for v in value]
+                out[name] = value if isinstance(value, (bool, list)) else float(value)
         return out
 
 
 #: Pose fields that only perturbed poses set (0 in the CAESAR pose).
-_PERTURBATIONS = ("shoulder_elevation", "head_tilt", "head_turn", "lean")
+_PERTURBATIONS = ("shoulder_elevation", "head_tilt", "head_turn", "lean", "protraction", "touch")
 
 #: Ranges of the perturbed poses of :func:`sample_pose`: each perturbation is
 #: drawn with probability 1/2 (otherwise the CAESAR value is kept), uniformly
@@ -154,6 +164,45 @@ POSE_RANGES = {
 }
 
 
+#: Pose spans of the yardstick populations (:data:`geomark.synth.POPULATIONS`):
+#: unlike :data:`POSE_RANGES` every parameter is drawn for every subject,
+#: uniformly in its range (± the value where one number is given). With
+#: probability ``hang`` the arms hang (mean abduction in ``hang_abduction``,
+#: elbows in ``hang_flexion``; :func:`geomark.synth.make_subject` then
+#: lowers them until the hands meet the thighs, ``Pose.touch``); otherwise the mean
+#: abduction is drawn in ``arm_abduction`` and each arm differs from it by
+#: N(0, 3°). "tune" is what held-out real scans show (issue 11); "report" is
+#: wider in every parameter.
+SPAN_RANGES = {
+    "tune": {
+        "hang": 0.25,
+        "hang_abduction": (3.0, 8.0),
+        "hang_flexion": (0.0, 15.0),
+        "arm_abduction": (8.0, 45.0),
+        "elbow_flexion": (0.0, 60.0),
+        "feet_apart": (100.0, 450.0),
+        "shoulder_elevation": (0.0, 10.0),
+        "protraction": (0.0, 15.0),
+        "head_tilt": 15.0,
+        "head_turn": 20.0,
+        "lean": 3.0,
+    },
+    "report": {
+        "hang": 0.3,
+        "hang_abduction": (2.0, 8.0),
+        "hang_flexion": (0.0, 20.0),
+        "arm_abduction": (8.0, 55.0),
+        "elbow_flexion": (0.0, 70.0),
+        "feet_apart": (90.0, 480.0),
+        "shoulder_elevation": (0.0, 14.0),
+        "protraction": (0.0, 20.0),
+        "head_tilt": 25.0,
+        "head_turn": 30.0,
+        "lean": 5.0,
+    },
+}
+
+
 def sample_pose(rng, pose_range="caesar"):
     """A natural standing pose.
 
@@ -167,9 +216,10 @@ def sample_pose(rng, pose_range="caesar"):
     Parameters
     ----------
     rng : int or numpy.random.Generator
-    pose_range : {"caesar", "wide", "wider"}
+    pose_range : {"caesar", "wide", "wider", "tune", "report"}
         The same rng gives the same CAESAR pose as before the perturbations
-        existed.
+        existed. ``"tune"`` and ``"report"`` draw every parameter in the
+        spans of :data:`SPAN_RANGES`.
 
     Returns
     -------
@@ -191,8 +241,11 @@ def sample_pose(rng, pose_range="caesar"):
             elbow_flexion=tuple(float(v) for v in rng.uniform(0.0, 8.0, 2)),
             yaw=float(rng.normal(0.0, 1.5)),
         )
+    if pose_range in SPAN_RANGES:
+        return _span_pose(rng, SPAN_RANGES[pose_range])
     if pose_range not in POSE_RANGES:
-        raise InputError(f"expected pose_range from {['caesar', *POSE_RANGES]}, got {pose_range!r}")
+        names = ["caesar", *POSE_RANGES, *SPAN_RANGES]
+        raise InputError(f"expected pose_range from {names}, got {pose_range!r}")
     spec = POSE_RANGES[pose_range]
     # one coin per perturbation, all drawn first, so the ranges do not shift
     # the draws of the others
@@ -216,6 +269,31 @@ def sample_pose(rng, pose_range="caesar"):
         head_tilt=float(head[0]),
         head_turn=float(head[1]),
         lean=float(lean),
+    )
+
+
+def _span_pose(rng, spec):
+    """A pose with every parameter drawn in the spans ``spec`` (:data:`SPAN_RANGES`)."""
+    hang = rng.random() < spec["hang"]
+    lo, hi = spec["hang_abduction"] if hang else spec["arm_abduction"]
+    mean_abduction = rng.uniform(lo, hi)
+    # hanging arms hang alike (both hands reach the thighs); raised ones differ more
+    spread, top = (1.0, hi) if hang else (3.0, hi + 5.0)
+    abduction = np.clip(mean_abduction + rng.normal(0, spread, 2), 0.0, top)
+    scale = [spec[k] for k in ("head_tilt", "head_turn", "lean")]
+    tilt, turn, lean = rng.uniform(-1.0, 1.0, 3) * scale
+    flexion = rng.uniform(*spec["hang_flexion" if hang else "elbow_flexion"], 2)
+    return Pose(
+        feet_apart=float(rng.uniform(*spec["feet_apart"])),
+        arm_abduction=tuple(float(v) for v in abduction),
+        elbow_flexion=tuple(float(v) for v in flexion),
+        yaw=float(rng.normal(0.0, 1.5)),
+        shoulder_elevation=tuple(float(v) for v in rng.uniform(*spec["shoulder_elevation"], 2)),
+        head_tilt=float(tilt),
+        head_turn=float(turn),
+        lean=float(lean),
+        protraction=tuple(float(v) for v in rng.uniform(*spec["protraction"], 2)),
+        touch=bool(hang),
     )
 
 
@@ -572,6 +650,10 @@ def _world_rotations(model, rest_heads, poses):
         # their world orientation, so the arm moves up without turning.
         elevation = torch.tensor([np.radians(p.shoulder_elevation[k]) for p in poses], dtype=dtype)
         shrug = _axis_angle(torch, roma, [0.0, 1.0, 0.0], -sign * elevation)
+        if any(p.protraction[k] for p in poses):
+            # protraction: the lateral end of the clavicle comes forwards (−y)
+            angle = torch.tensor([np.radians(p.protraction[k]) for p in poses], dtype=dtype)
+            shrug = shrug @ _axis_angle(torch, roma, [0.0, 0.0, 1.0], -sign * angle)
         for bone in (f"clavicle.{side}", f"shoulder01.{side}"):
             world[:, index(bone)] = shrug
 

@@ -20,6 +20,7 @@ import numpy as np
 from ..ansur import FIT_MEASURES
 from ..errors import InputError
 from ..markers import to_jsonable
+from . import yardstick
 from .body import LOCAL_RANGE, RIG_JOINTS, Pose, make_body, one_torch_thread, sample_pose
 from .landmarks import landmark_names, landmark_vertices
 from .population import SITES, draw_person, fit_bodies
@@ -52,6 +53,9 @@ class Subject:
         How much heavier than the fitted person the body was made (0 to 1,
         see :func:`make_subject`); ``target`` and ``residuals`` are those of
         the fit before it.
+    extra : dict
+        Population-specific records (shape jitter, girths, hand–thigh gap)
+        written to the JSON under ``"yardstick"``; empty for the default.
     """
 
     subject_id: str
@@ -67,6 +71,7 @@ class Subject:
     landmarks: dict
     seed: dict
     heavy: float = 0.0
+    extra: dict = dataclasses.field(default_factory=dict)
 
     def truth(self, *, offset=0.0):
         """The 13 truth markers (geomark.truth, as for real CAESAR data)."""
@@ -88,6 +93,7 @@ def make_subject(
     ansur=None,
     pose_range="caesar",
     heavy=0.0,
+    shape=None,
 ):
     """Make one synthetic subject.
 
@@ -113,6 +119,12 @@ def make_subject(
         and trunk depth blend shapes up by up to 1.0, 0.5 and 0.8), as in
         the heavy subjects whose arms touch the torso. Landmarks, and so the
         truth, follow the changed body.
+    shape : PopulationSpec, optional
+        Shape beyond the fit (:mod:`geomark.synth.yardstick`): muscle and
+        weight jitter, then waist, hip and trunk-depth changes matching the
+        ANSUR person's waist, buttock and chest circumferences; also records
+        each hand's gap to its thigh. Drawn from a third child of the seed,
+        so the person and pose are those of ``shape=None``.
 
     Returns
     -------
@@ -125,8 +137,9 @@ def make_subject(
         person_seq, pose_seq = seq.spawn(2)
         person_rng, pose_rng = np.random.default_rng(person_seq), np.random.default_rng(pose_seq)
         seed = {"entropy": str(seq.entropy), "spawn_key": list(seq.spawn_key)}
+        shape_rng = np.random.default_rng(seq.spawn(1)[0]) if shape is not None else None
     else:
-        person_rng = pose_rng = rng
+        person_rng = pose_rng = shape_rng = rng
         seed = {"entropy": None, "spawn_key": []}
     person = draw_person(person_rng, site=site, male=male, ansur=ansur)
     if not 0.0 <= heavy <= 1.0:
@@ -135,7 +148,16 @@ def make_subject(
     with one_torch_thread():
         fit = fit_bodies([person], steps=fit_steps)
         phenotype, local_changes = _heavier(fit.phenotype[0], fit.local_changes[0], heavy)
+        extra = {}
+        if shape is not None:
+            phenotype, local_changes, extra = _reshape(
+                phenotype, local_changes, person, shape, shape_rng
+            )
         body = make_body(phenotype, local_changes, pose)
+        if pose.touch:
+            pose, body = _touch_thighs(phenotype, local_changes, pose, body)
+    if shape is not None:
+        extra["hand_thigh_gap"] = list(yardstick.hand_thigh_gap(body))
     landmarks = {name: body.vertices[i].copy() for name, i in landmark_vertices().items()}
     return Subject(
         subject_id=subject_id or f"synth_{person.site}_{person.subject_id}",
@@ -151,6 +173,7 @@ def make_subject(
         landmarks=landmarks,
         seed=seed,
         heavy=float(heavy),
+        extra=extra,
     )
 
 
@@ -243,28 +266,39 @@ def write_subject(subject, scan, out_dir, *, stem=None):
     if subject.heavy:
         # only when set, so default subjects' records stay as they were
         record["heavy"] = subject.heavy
+    if subject.extra:
+        record["yardstick"] = to_jsonable(subject.extra)
     paths["json"].write_text(json.dumps(record, indent=1))
     return paths
 
 
-def generate_population(n, out_dir, *, seed=0, site=None, scanner="wb4", n_jobs=1, progress=True):
+def generate_population(
+    n, out_dir, *, seed=None, site=None, scanner=None, n_jobs=1, progress=True, population="caesar"
+):
     """Make, scan and write ``n`` synthetic subjects.
 
     Parameters
     ----------
     n : int
     out_dir : str or Path
-    seed : int
+    seed : int, optional
         Subject ``i`` depends only on ``seed`` and ``i``, so the output is the
-        same for any ``n_jobs``.
+        same for any ``n_jobs``; default the population's base seed (0 for
+        ``"caesar"``).
     site : str, optional
         One site for all; by default each subject's site is drawn with the
         CAESAR site sizes.
-    scanner : {"wb4", "flash"}
+    scanner : {"wb4", "flash"}, optional
+        One scanner for all; by default each subject's is drawn from the
+        population's scanner mix ("caesar": wb4).
     n_jobs : int
         Worker processes.
     progress : bool
         Show a progress bar (tqdm).
+    population : str
+        A name of :data:`geomark.synth.yardstick.POPULATIONS`: pose span,
+        shapes and scanner mix. ``"caesar"`` (default) writes exactly what
+        ``generate_population`` always wrote.
 
     Returns
     -------
@@ -275,9 +309,11 @@ def generate_population(n, out_dir, *, seed=0, site=None, scanner="wb4", n_jobs=
         raise InputError(f"expected a positive number of subjects, got {n!r}")
     if site is not None and site not in SITES:
         raise InputError(f"expected a site from {sorted(SITES)}, got {site!r}")
-    if scanner not in ("wb4", "flash"):
+    if scanner not in (None, "wb4", "flash"):
         raise InputError(f"expected scanner 'wb4' or 'flash', got {scanner!r}")
-    jobs = [(i, seed, site, scanner, str(out_dir)) for i in range(int(n))]
+    spec = yardstick.population_spec(population)
+    seed = spec.seed if seed is None else seed
+    jobs = [(i, seed, site, scanner, str(out_dir), spec.name) for i in range(int(n))]
     bar = None
     if progress:
         from ..errors import require
@@ -358,11 +394,59 @@ def _heavier(phenotype, local_changes, heavy):
     return phenotype, local_changes
 
 
+#: A hand touches its thigh when no forearm or hand vertex is farther than
+#: this from the thigh's surface vertices, mm (the mesh's vertex spacing).
+TOUCH_GAP = 5.0
+
+
+def _touch_thighs(phenotype, local_changes, pose, body):
+    """Lower hanging arms 1.5° at a time (to −3° at most) until the hands meet the thighs."""
+    abduction = np.array(pose.arm_abduction)
+    for _ in range(12):
+        gap = np.array(yardstick.hand_thigh_gap(body))
+        lower = (gap > TOUCH_GAP) & (abduction > -3.0)
+        if not lower.any():
+            break
+        abduction = np.where(lower, abduction - 1.5, abduction)
+        pose = dataclasses.replace(pose, arm_abduction=tuple(float(v) for v in abduction))
+        body = make_body(phenotype, local_changes, pose)
+    return pose, body
+
+
+def _reshape(phenotype, local_changes, person, spec, rng):
+    """Shape jitter and girth match of a population spec; returns the record too."""
+    phenotype = yardstick.jitter_shape(phenotype, spec, rng)
+    extra = {"population": spec.name, "muscle": phenotype["muscle"], "weight": phenotype["weight"]}
+    if spec.match_girths:
+        targets, heights = yardstick.person_girths(person.subject_id)
+        local_changes, measured, before = yardstick.match_girths(
+            phenotype, local_changes, targets, heights
+        )
+        extra["girths"] = measured
+        extra["fitted_girths"] = before
+        extra["ansur_girths"] = targets
+    return phenotype, local_changes, extra
+
+
 def _one(job):
-    index, seed, site, scanner, out_dir = job
+    index, seed, site, scanner, out_dir, population = job
+    spec = yardstick.population_spec(population)
     seq = np.random.SeedSequence(seed, spawn_key=(index,))
     subject_seq, scan_seq = seq.spawn(2)
-    subject = make_subject(subject_seq, site=site, subject_id=f"synth_{index:05d}")
+    if spec.default:
+        # the original population: exactly the original draws
+        subject = make_subject(subject_seq, site=site, subject_id=f"synth_{index:05d}")
+        scanner = scanner or spec.scanners[0][0]
+    else:
+        subject = make_subject(
+            subject_seq,
+            site=site,
+            subject_id=f"synth_{index:05d}",
+            pose_range=spec.pose_range,
+            shape=spec,
+        )
+        drawn = yardstick.draw_scanner(spec, np.random.default_rng(seq.spawn(1)[0]))
+        scanner = scanner or drawn
     scan = make_scan(subject, scanner=scanner, rng=np.random.default_rng(scan_seq))
     return write_subject(subject, scan, out_dir)
 
