@@ -173,13 +173,14 @@ def thesis_cases(truth, estimates, male, *, means=None, sites=None, classifier="
         if sites.shape != male.shape:
             raise InputError(f"expected one site per subject ({len(male)}), got {sites.shape}")
         # a site is classified on its own only where every training fold
-        # still has more subjects than features (else LDA is undefined)
+        # still has more subjects than features (else LDA is undefined; QDA
+        # needs that of each gender)
         groups += [
             (str(site), sites == site)
             for site in np.unique(sites)
-            if _enough(male[sites == site], truth.shape[1], cv)
+            if _enough(male[sites == site], truth.shape[1], cv, per_class=classifier == "qda")
         ]
-    if not _enough(male, truth.shape[1], cv):
+    if not _enough(male, truth.shape[1], cv, per_class=classifier == "qda"):
         raise InputError(
             f"expected more subjects per training fold than the {truth.shape[1]} features, got "
             f"{len(male)} subjects in {cv} folds"
@@ -266,8 +267,12 @@ def _train_and_test(train, test, male, train_case, test_case, options):
     return {train_case: result, test_case: tested}
 
 
-def _enough(male, n_features, cv):
+def _enough(male, n_features, cv, *, per_class=False):
+    """Whether every training fold has more subjects than features (for QDA,
+    which fits a covariance per class, more of each gender)."""
     smaller = int(min(male.sum(), (~male).sum()))
+    if per_class:
+        return smaller >= cv and smaller - -(-smaller // cv) > n_features
     return smaller >= cv and len(male) - -(-len(male) // cv) > n_features
 
 

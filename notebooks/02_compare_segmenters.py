@@ -12,22 +12,26 @@
 # ---
 
 # %% [markdown]
-# # 02 · Compare segmenters: SOM, K-means, LLE
+# # 02 · Compare segmenters: SOM, K-means, LLE, FOREL, Litinskii–Romanov
 #
 # The thesis segments the projected body with a 1-D self-organising map and
 # compares it with other ways of placing centres on the silhouette. In geomark
 # the segmenter is one argument: anything with `fit(points2d)` that leaves
 # `cluster_centers_` (or `nodes_`) can replace the SOM, and the rest of the
 # pipeline — hull pruning, labelling, lift, checks — stays the same. Here, on
-# the six shipped samples:
+# the six shipped samples, the five of `geomark.cluster.SEGMENTERS`
+# (docs/segmenters.md):
 #
-# - **SOM**: `gm.SOM1D(n_nodes=22)`, the default;
-# - **K-means**: scikit-learn's `KMeans(n_clusters=22)`;
-# - **LLE**: locally linear embedding of a subsample of the points, K-means in
-#   the embedding, and each cluster's mean point as a centre (defined below).
+# - **SOM**: `gm.SOM1D(n_nodes=22)`, the thesis' choice;
+# - **K-means**: scikit-learn's, 22 centres;
+# - **LLE**: locally linear embedding of a 2.5 % subsample, K-means in the
+#   embedding, each cluster's mean point as its centre;
+# - **FOREL** and **Litinskii–Romanov**: driven by a radius or a threshold
+#   rather than a number of centres (their defaults give 20–26 on a body);
+#   their centres are data points, so they never fall off the body.
 #
-# The Litinskii–Romanov segmenter of the thesis' comparison is not in geomark
-# yet; it comes with the baselines issue and will slot in the same way.
+# `geomark compare` (docs/compare.md) runs this comparison over a whole
+# population; here it is taken apart.
 
 # %%
 import time
@@ -35,53 +39,17 @@ import time
 import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Markdown, display
-from sklearn.base import BaseEstimator, ClusterMixin
-from sklearn.cluster import KMeans
-from sklearn.manifold import LocallyLinearEmbedding
-from sklearn.utils import check_random_state
 
 import geomark as gm
 from geomark import pipeline, viz
+from geomark.cluster import SEGMENTERS as REGISTRY
 
 SAMPLES = [f"../data_samples/subject_{i:03d}" for i in range(6)]  # relative to notebooks/
 SEED = 0
-N_CENTRES = 22  # the thesis' SOM size, used for every segmenter
-
-
-class LLEKMeans(ClusterMixin, BaseEstimator):
-    """Centres from K-means in a locally linear embedding of a point subsample.
-
-    LLE unrolls the silhouette along its limbs, so clusters follow the body's
-    parts rather than straight cuts across it; each cluster's centre is the
-    mean of its points in the coronal plane, where the labelling rules work.
-    """
-
-    def __init__(self, n_clusters=22, n_points=1500, n_neighbors=12, random_state=None):
-        self.n_clusters = n_clusters
-        self.n_points = n_points
-        self.n_neighbors = n_neighbors
-        self.random_state = random_state
-
-    def fit(self, points2d, y=None):
-        # geomark hands a scikit-learn segmenter a RandomState drawn from its rng
-        random_state = check_random_state(self.random_state)
-        size = min(self.n_points, len(points2d))
-        sample = points2d[random_state.choice(len(points2d), size=size, replace=False)]
-        embedded = LocallyLinearEmbedding(
-            n_neighbors=self.n_neighbors, n_components=2, random_state=random_state
-        ).fit_transform(sample)
-        labels = KMeans(self.n_clusters, n_init=1, random_state=random_state).fit_predict(embedded)
-        self.cluster_centers_ = np.array(
-            [sample[labels == k].mean(axis=0) for k in range(self.n_clusters)]
-        )
-        return self
-
-
-SEGMENTERS = {
-    "SOM": gm.SOM1D(n_nodes=N_CENTRES),
-    "K-means": KMeans(n_clusters=N_CENTRES, n_init=1),
-    "LLE": LLEKMeans(n_clusters=N_CENTRES),
-}
+N_CENTRES = 22  # the thesis' SOM size, for the segmenters that take a number
+NAMES = {"SOM": "som", "K-means": "kmeans", "LLE": "lle", "FOREL": "forel",
+         "Litinskii–Romanov": "lr"}  # fmt: skip
+SEGMENTERS = {name: REGISTRY[key](n_centres=N_CENTRES) for name, key in NAMES.items()}
 
 # %% [markdown]
 # ## Estimate every sample with every segmenter
@@ -176,7 +144,7 @@ display(Markdown("\n".join(lines)))
 # %% [markdown]
 # With the thesis' rules the segmenter decides where the markers go; with
 # geomark's, markers come from the medial axis and the segmenter only feeds
-# the arm and shoulder fallbacks — on these scans the three give the same
+# the arm and shoulder fallbacks — on these scans they give (nearly) the same
 # markers:
 
 # %%
@@ -222,13 +190,14 @@ plt.show()
 # The centres of each segmenter on the same scan, pruned by the same alpha
 # hull, and the markers the thesis' rules made of them. The SOM's chain of
 # nodes follows the limbs; K-means cuts the silhouette into compact patches;
-# LLE's clusters follow the limbs too, from a subsample.
+# LLE's clusters follow the limbs too, from a subsample; FOREL's and
+# Litinskii–Romanov's centres are points of the scan.
 
 # %%
 index = 0
 scan_name, projection, outline = shared[index]
 points2d = projection.points2d[:: max(1, len(projection.points2d) // 15_000)]
-fig, axes = plt.subplots(1, len(SEGMENTERS), figsize=(4 * len(SEGMENTERS), 6), sharey=True)
+fig, axes = plt.subplots(1, len(SEGMENTERS), figsize=(3.2 * len(SEGMENTERS), 6), sharey=True)
 for ax, name in zip(axes, SEGMENTERS):
     row = results[name, "thesis"][index]
     ax.set_title(f"{name}, {scan_name}")

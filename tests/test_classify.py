@@ -108,6 +108,19 @@ def test_cases_per_site_and_with_monte_carlo_means():
     assert all(row["n"] == 80 for row in rows if row["site"] != "all")
 
 
+def test_qda_leaves_out_a_site_with_too_few_of_one_gender_for_a_covariance_each():
+    truth, male = _two_genders(n=240)
+    # site "b": 5 women, so a 5-fold training fold holds 4 of them, no more
+    # than the 4 features (LDA, one pooled covariance, still fits)
+    b = np.zeros(len(male), dtype=bool)
+    b[np.flatnonzero(~male)[:5]] = True
+    b[np.flatnonzero(male)[:40]] = True
+    sites = np.where(b, "b", "a")
+    lda = {row["site"] for row in classify.thesis_cases(truth, truth, male, sites=sites, cv=5)}
+    qda = classify.thesis_cases(truth, truth, male, sites=sites, cv=5, classifier="qda")
+    assert lda == {"all", "a", "b"} and {row["site"] for row in qda} == {"all", "a"}
+
+
 def test_ansur_ceiling_is_what_real_adults_give():
     # 12-feature LDA on all 6,068 ANSUR II adults: 96.7 % (the figure)
     result = classify.ansur_ceiling(cv=10, rng=0)
