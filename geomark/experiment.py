@@ -346,9 +346,13 @@ def method_fingerprint(method):
     True
     """
     from .estimate import METHODS
+    from .label import as_rules
 
     entry = METHODS[method]
     preset = entry.estimator(**entry.params).get_params(deep=False)
+    if "rules" in preset:
+        # a preset's name stands for its rules: a change of them is a change
+        preset["rules"] = as_rules(preset["rules"])
     text = f"{entry.estimator.__qualname__}{sorted(preset.items(), key=lambda kv: kv[0])!r}"
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 

@@ -112,6 +112,17 @@ def test_a_result_of_another_method_by_that_name_is_made_again(experiment):
     np.testing.assert_array_equal(again["maier2011"][1]["runs"], results["maier2011"][1]["runs"])
 
 
+def test_the_fingerprint_reads_the_rules_a_preset_name_stands_for(monkeypatch):
+    from geomark.experiment import method_fingerprint
+    from geomark.label import PRESETS, THESIS_RULES
+
+    before = method_fingerprint("maier2011")
+    monkeypatch.setitem(PRESETS, "thesis", THESIS_RULES.replace(knee_height=0.3))
+    assert method_fingerprint("maier2011") != before
+    monkeypatch.setitem(PRESETS, "thesis", THESIS_RULES)
+    assert method_fingerprint("maier2011") == before
+
+
 def test_summary_tables(experiment):
     subjects, results, _, _ = experiment
     summary = summarise(subjects, results, cv=6)
