@@ -74,9 +74,9 @@ def main(argv=None):
             estimates.append(markers.to_array())
             if seed == 0:
                 thesis.append(marker_errors(markers, truth))
-                runs = np.array([_lift(stages, run) for run in stages.run_markers2d])
-                single.extend(marker_errors(_like(markers, r), truth) for r in runs)
-                spread_single.append(_spread(runs))
+                singles = [stages.markers_of([run]) for run in stages.runs]
+                single.extend(marker_errors(one, truth) for one in singles)
+                spread_single.append(_spread(np.array([one.to_array() for one in singles])))
         spread.append(_spread(np.array(estimates)))
         skeleton.append(marker_errors(gm.estimate_markers(scan, method="skeleton", rng=0), truth))
         print(f"{ply.name}: {np.nanmean(thesis[-1]):.1f} mm", file=sys.stderr)
@@ -108,16 +108,6 @@ def main(argv=None):
     print(f"median time per maier2011 estimate: {statistics.median(seconds):.2f} s")
     if args.sweep:
         _sweep(plys[: args.sweep_scans], args.figure)
-
-
-def _lift(stages, markers2d):
-    """(13, 3) markers of one run's labelling, in the scan's frame and units."""
-    lifted = pipeline.lift(markers2d, stages.projection, stages.hull)
-    return stages.prepared.frame.to_input(lifted.points)
-
-
-def _like(markers, array):
-    return gm.MarkerSet.from_array(array, units=markers.units, method=markers.method)
 
 
 def _spread(runs):

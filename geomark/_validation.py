@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 
 from .errors import InputError
@@ -29,6 +31,19 @@ def check_points(points, *, dim=3, min_points=1, name="points", error=InputError
             f"expected finite {name}, got {int(bad.sum())} of {len(points)} rows with NaN or inf"
         )
     return points
+
+
+def check_positive_int(value, name):
+    """``value`` as an int if it is a positive integer (not a bool), else InputError.
+
+    >>> check_positive_int(0, "n_runs")
+    Traceback (most recent call last):
+    ...
+    geomark.errors.InputError: expected n_runs as a positive integer, got 0
+    """
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < 1:
+        raise InputError(f"expected {name} as a positive integer, got {value!r}")
+    return int(value)
 
 
 def check_rng(rng):

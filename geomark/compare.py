@@ -8,8 +8,9 @@ all segmenters; the same hull pruning (:func:`geomark.pipeline.segment`),
 labelling rules (:func:`geomark.pipeline.label`) and lift to 3-D
 (:func:`geomark.pipeline.lift`). Per scan and segmenter it measures
 
-* the marker error against truth (``<stem>.lnd`` landmarks beside the scan or
-  in a truth folder, :func:`geomark.truth.truth_markers`), mm, per marker and
+* the marker error against truth (a ``<stem>.json`` subject or ``<stem>.lnd``
+  landmarks beside the scan or in a truth folder,
+  :func:`geomark.experiment.subject_truth`), mm, per marker and
   its mean over the markers, each the mean over the seeds of one run's error
   (:func:`geomark.evaluate.marker_errors`);
 * the share of centres outside the body, i.e. outside the alpha hull (holes
@@ -46,14 +47,14 @@ from pathlib import Path
 import numpy as np
 
 from . import pipeline
+from ._validation import check_positive_int
 from .errors import InputError
 from .evaluate import marker_errors
+from .experiment import SCAN_SUFFIXES
 from .label import PRESETS, as_rules
 from .markers import MARKER_NAMES
 from .units import mm_per_unit
 
-#: Scan suffixes a folder given as a scan is searched for.
-SCAN_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
 #: At most this many projected points are kept per scan for its figure.
 PREVIEW_POINTS = 20_000
 #: Seed of the preprocessing (its outlier removal samples the cloud).
@@ -99,8 +100,9 @@ def compare_segmenters(
     names : sequence of str, optional
         The segmenters to run, in this order; all of ``segmenters`` by default.
     truth : str or Path, optional
-        Folder of ``<stem>.lnd`` landmark files; by default the ``.lnd`` beside
-        each scan file. Scans without one get no errors (``nan``).
+        Folder of ``<stem>.lnd`` landmark (or geomark.synth ``<stem>.json``)
+        files; by default those beside each scan file. Scans without one get
+        no errors (``nan``).
     seeds : iterable of int
         One run per seed (non-negative, distinct); the spread needs two.
     rules : LabelRules or str
@@ -127,7 +129,7 @@ def compare_segmenters(
     registry = _registry(segmenters)
     names = _names(names, registry)
     seeds = _seeds(seeds)
-    n_centres = _positive_int(n_centres, "n_centres")
+    n_centres = check_positive_int(n_centres, "n_centres")
     rules = as_rules(rules)
     for name in names:
         registry[name](n_centres=n_centres)  # a factory that refuses its arguments fails here
@@ -526,12 +528,6 @@ def _seeds(seeds):
     return tuple(int(s) for s in seeds)
 
 
-def _positive_int(value, name):
-    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < 1:
-        raise InputError(f"expected {name} as a positive integer, got {value!r}")
-    return int(value)
-
-
 def _read(source):
     from .io import Scan, read_scan
 
@@ -539,17 +535,18 @@ def _read(source):
 
 
 def _truth(source, scan, truth_dir):
-    """The truth markers of ``<stem>.lnd`` in ``truth_dir`` or beside the scan file, or None."""
-    from .io import read_landmarks
-    from .truth import truth_markers
+    """The truth markers in ``truth_dir`` or beside the scan file
+    (:func:`geomark.experiment.subject_truth`), or None."""
+    from .experiment import subject_truth
 
     if truth_dir is not None:
-        path = truth_dir / f"{_stem(scan)}.lnd"
+        base = truth_dir / _stem(scan)
     elif isinstance(source, (str, Path)):
-        path = Path(source).with_suffix(".lnd")
+        base = Path(source).with_suffix("")
     else:
         return None
-    return truth_markers(read_landmarks(path), scan=scan.name) if path.is_file() else None
+    found = subject_truth(base)
+    return None if found is None else found[0]
 
 
 def _stem(source):

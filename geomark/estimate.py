@@ -31,7 +31,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from . import pipeline
-from ._validation import check_rng
+from ._validation import check_positive_int, check_rng
 from .cluster.som import SOM1D
 from .errors import InputError
 from .label import GEOMARK_RULES, RULE_NAMES, as_rules
@@ -248,9 +248,9 @@ class Maier2011(MarkerEstimator):
         start = time.perf_counter()
         rules = as_rules(self.rules)
         segmenter = self._segmenter()
-        n_runs = _positive_int(self.n_runs, "n_runs")
+        n_runs = check_positive_int(self.n_runs, "n_runs")
         fit_sample = (
-            None if self.fit_sample is None else _positive_int(self.fit_sample, "fit_sample")
+            None if self.fit_sample is None else check_positive_int(self.fit_sample, "fit_sample")
         )
         rng = check_rng(self.random_state)
         # one independent stream per random stage, all drawn from rng
@@ -341,9 +341,3 @@ class _Clock:
         now = time.perf_counter()
         self.seconds[name] = self.seconds.get(name, 0.0) + now - self._last
         self._last = now
-
-
-def _positive_int(value, name):
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise InputError(f"expected {name} as a positive integer, got {value!r}")
-    return int(value)

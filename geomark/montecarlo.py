@@ -241,22 +241,10 @@ def _segmenter_runs(scan, method, seed, runs, params):
     estimate, stages = estimate_markers(
         scan, method=method, rng=seed, n_runs=max(runs, averaged), return_stages=True, **params
     )
-    single = [_lifted(stages, [run], radius, estimate) for run in stages.runs[:runs]]
+    single = [stages.markers_of([run], depth_radius=radius) for run in stages.runs[:runs]]
     if averaged < runs:
-        estimate = _lifted(stages, stages.runs[:averaged], radius, estimate)
+        estimate = stages.markers_of(stages.runs[:averaged], depth_radius=radius)
     return [(m.to_array(), m.units, m.to_dict()) for m in single], estimate.to_dict()
-
-
-def _lifted(stages, runs, radius, like):
-    """The MarkerSet of the mean of some segmenter runs of ``stages``, as the estimator makes it."""
-    from . import pipeline
-
-    markers2d = np.mean([run.labelling.to_array() for run in runs], axis=0)
-    lifted = pipeline.lift(markers2d, stages.projection, stages.hull, depth_radius=radius)
-    return pipeline.marker_set(
-        stages.prepared, runs, lifted, checks=pipeline.check(lifted, stages.prepared),
-        method=like.method, scan=like.scan,
-    )  # fmt: skip
 
 
 def _run(job, seed, resample):

@@ -222,6 +222,24 @@ class Stages:
         """dict of str to list of str : the markers' flags."""
         return self.markers.flags
 
+    def markers_of(self, runs, *, depth_radius=0.01):
+        """The MarkerSet the mean of some of these ``runs`` gives, made as the
+        estimate was (lift, anatomy checks, the input's frame): one SOM run's
+        markers, or the mean of the first k.
+
+        Parameters
+        ----------
+        runs : sequence of Run
+        depth_radius : float
+            The estimate's (see :func:`lift`).
+        """
+        markers2d = np.mean([run.labelling.to_array() for run in runs], axis=0)
+        lifted = lift(markers2d, self.projection, self.hull, depth_radius=depth_radius)
+        return marker_set(
+            self.prepared, runs, lifted, checks=check(lifted, self.prepared),
+            method=self.markers.method, scan=self.markers.scan,
+        )  # fmt: skip
+
 
 class Run(typing.NamedTuple):
     """One Monte-Carlo run: a segmentation and the labels it gave."""

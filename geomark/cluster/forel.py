@@ -45,11 +45,10 @@ from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, ClusterMixin
 from sklearn.utils.validation import validate_data
 
-from .._validation import check_rng
+from .._validation import check_positive_int, check_rng
 from ..errors import InputError
 from ..label.params import check_number
 from .kmeans import _as_points, predict_nearest
-from .som import _positive_int
 
 #: Default sphere radius of FOREL, normalised body units (height 0..1).  On
 #: the six projected data_samples scans it gave 20-25 clusters (three seeds
@@ -316,7 +315,7 @@ class LitinskiiRomanov(ClusterMixin, BaseEstimator):
         X = validate_data(self, X, dtype=np.float64)
         threshold = _positive_number(self.threshold, "threshold")
         alpha = None if self.alpha is None else _positive_number(self.alpha, "alpha")
-        max_iter = _positive_int(self.max_iter, "max_iter")
+        max_iter = check_positive_int(self.max_iter, "max_iter")
         sample = _sample(len(X), self.max_samples, check_rng(self.random_state))
         survivors, activity, self.n_iter_ = _transmit(
             X[sample], threshold, alpha=alpha, max_iter=max_iter
@@ -335,7 +334,7 @@ class LitinskiiRomanov(ClusterMixin, BaseEstimator):
 def _taxa(points, radius, *, centre, max_iter, rng):
     """FOREL's taxa: (representatives, labels, most moves of one sphere)."""
     radius = _positive_number(radius, "radius")
-    max_iter = _positive_int(max_iter, "max_iter")
+    max_iter = check_positive_int(max_iter, "max_iter")
     if not isinstance(centre, str) or centre not in ("point", "mean"):
         raise InputError(f"expected centre 'point' or 'mean', got {centre!r}")
     order = check_rng(rng).permutation(len(points))
@@ -434,7 +433,7 @@ def _sample(n, max_samples, rng):
     """Sorted row indices of a random sample of at most ``max_samples`` of ``n`` rows."""
     if max_samples is None:
         return np.arange(n)
-    max_samples = _positive_int(max_samples, "max_samples")
+    max_samples = check_positive_int(max_samples, "max_samples")
     if n <= max_samples:
         return np.arange(n)
     return np.sort(rng.choice(n, size=max_samples, replace=False))

@@ -17,9 +17,8 @@ from sklearn.base import BaseEstimator, ClusterMixin
 from sklearn.cluster import KMeans
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from .._validation import check_points, check_rng
+from .._validation import check_points, check_positive_int, check_rng
 from ..errors import InputError
-from .som import _positive_int
 
 #: Largest seed handed to scikit-learn, which wants a 32-bit one.
 _SEED_RANGE = 2**31 - 1
@@ -115,7 +114,7 @@ class KMeansSegmenter(ClusterMixin, BaseEstimator):
     def fit(self, X, y=None):
         """Fit the centres to ``X`` (n, d); ``y`` is ignored."""
         X = validate_data(self, X, dtype=np.float64)
-        n_centres = _positive_int(self.n_centres, "n_centres")
+        n_centres = check_positive_int(self.n_centres, "n_centres")
         if n_centres > len(X):
             raise InputError(
                 f"expected n_centres <= n_samples, got n_centres={n_centres} and n_samples={len(X)}"

@@ -20,12 +20,11 @@ from sklearn.cluster import KMeans
 from sklearn.manifold import LocallyLinearEmbedding
 from sklearn.utils.validation import validate_data
 
-from .._validation import check_rng
+from .._validation import check_positive_int, check_rng
 from ..errors import InputError
 from ..label.params import check_number
 from .forel import _sample
 from .kmeans import _SEED_RANGE, _as_points, predict_nearest
-from .som import _positive_int
 
 
 def lle_centres(points, n_centres=22, *, rng=None, **params):
@@ -134,13 +133,13 @@ class LLESegmenter(ClusterMixin, BaseEstimator):
     def fit(self, X, y=None):
         """Cluster ``X`` (n, d); ``y`` is ignored."""
         X = validate_data(self, X, dtype=np.float64)
-        n_centres = _positive_int(self.n_centres, "n_centres")
-        n_neighbors = _positive_int(self.n_neighbors, "n_neighbors")
+        n_centres = check_positive_int(self.n_centres, "n_centres")
+        n_neighbors = check_positive_int(self.n_neighbors, "n_neighbors")
         fraction = check_number(self.sample_fraction, "sample_fraction", 0, 1, open_low=True)
         rng = check_rng(self.random_state)
         size = math.ceil(fraction * len(X))
         if self.max_samples is not None:
-            size = min(size, _positive_int(self.max_samples, "max_samples"))
+            size = min(size, check_positive_int(self.max_samples, "max_samples"))
         sample = _sample(len(X), size, rng)
         if len(sample) <= max(n_neighbors, n_centres - 1) or n_neighbors < 2:
             raise InputError(

@@ -17,13 +17,11 @@ and topographic error (eq. 35).
 
 from __future__ import annotations
 
-import numbers
-
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from .._validation import check_points, check_rng
+from .._validation import check_points, check_positive_int, check_rng
 from ..errors import InputError
 
 # Haykin's rule of thumb for the number of online steps (Neural Networks,
@@ -168,8 +166,8 @@ def node_count_sweep(points, n_nodes_values, *, n_runs=10, rng=None, **som_param
     True
     """
     points = _as_points(points)
-    n_runs = _positive_int(n_runs, "n_runs")
-    counts = np.array([_positive_int(k, "n_nodes") for k in n_nodes_values], dtype=np.int64)
+    n_runs = check_positive_int(n_runs, "n_runs")
+    counts = np.array([check_positive_int(k, "n_nodes") for k in n_nodes_values], dtype=np.int64)
     seeds = check_rng(rng).spawn(len(counts) * n_runs)
     qe = np.empty((len(counts), n_runs))
     te = np.empty((len(counts), n_runs))
@@ -291,11 +289,11 @@ class SOM1D(TransformerMixin, BaseEstimator):
 
 def _train(points, *, n_nodes, n_iter, sigma0, tau1, learning_rate, batch_size, init, rng):
     """Node positions of the map (the work of :func:`som_1d`, without labels)."""
-    n_nodes = _positive_int(n_nodes, "n_nodes")
-    batch_size = _positive_int(batch_size, "batch_size")
+    n_nodes = check_positive_int(n_nodes, "n_nodes")
+    batch_size = check_positive_int(batch_size, "batch_size")
     if n_iter is None:
         n_iter = _ORDERING_STEPS + _CONVERGENCE_STEPS_PER_NODE * n_nodes
-    n_iter = _positive_int(n_iter, "n_iter")
+    n_iter = check_positive_int(n_iter, "n_iter")
     sigma0 = n_nodes / 2.0 if sigma0 is None else float(sigma0)
     if not sigma0 > 0:
         raise InputError(f"expected sigma0 > 0, got {sigma0}")
@@ -392,9 +390,3 @@ def _as_points(points):
 
 def _as_nodes(nodes, points):
     return check_points(nodes, dim=points.shape[1], name="nodes")
-
-
-def _positive_int(value, name):
-    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < 1:
-        raise InputError(f"expected {name} as a positive int, got {value!r}")
-    return int(value)
