@@ -1,7 +1,8 @@
-"""Benchmark: maier2011 marker estimation end to end, stage by stage, against a baseline.
+"""Benchmark: marker estimation end to end, stage by stage, against a baseline or by method.
 
-Target: median <= 0.35 s per 250 k-point scan on one core of this machine,
-peak memory <= 1 GB. The scans are the six shipped samples
+Targets per 250 k-point scan on one core of this machine: maier2011 median
+<= 0.35 s (issue 10), geomark <= 1 s (issue 11); peak memory <= 1 GB. The scans are the six
+shipped samples
 (data_samples/*.ply, 172-261 k points; subject_002 stands on its platform),
 each estimated ``--repeats`` times with seeds 0, 1, ... Prints, for each scan,
 the median wall time; over all runs, the median end to end and of every
@@ -10,7 +11,9 @@ time (less disturbed by other processes on a shared machine); and the peak
 memory (traced Python/numpy allocations of one extra run, and the process'
 maximum resident set size).
 
-``--baseline DIR`` times another checkout of geomark side by side, in this
+``--methods geomark,skeleton`` times several methods of this checkout the
+same way, run by run in turn, and prints each one's median against the
+first's. ``--baseline DIR`` times another checkout of geomark side by side, in this
 one process and run by run alternately (baseline, current, current,
 baseline, ...), and prints the ratio of the medians and the largest marker
 difference between the two. Make the checkout with
@@ -22,7 +25,7 @@ already set)::
 
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \\
         taskset -c 0 .venv/bin/python benchmarks/bench_estimate.py \\
-        [--baseline /tmp/base_speed] [--repeats R] [--quick] [--scan FILE ...]
+        [--baseline /tmp/base_speed | --methods A,B] [--repeats R] [--quick] [--scan FILE ...]
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ import geomark  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = sorted((ROOT / "data_samples").glob("*.ply"))
-TARGET = 0.35
+TARGETS = {"maier2011": 0.35, "geomark": 1.0}
 
 
 def load_baseline(root):
@@ -72,10 +75,12 @@ def load_baseline(root):
     return module
 
 
-def timed_run(package, scan, seed):
+def timed_run(package, scan, seed, method=None):
     """(wall s, CPU s, stage seconds, (13, 3) markers) of one estimate."""
     wall, cpu = time.perf_counter(), time.process_time()
-    markers, stages = package.estimate.estimate_markers(scan, rng=seed, return_stages=True)
+    markers, stages = package.estimate.estimate_markers(
+        scan, method=method, rng=seed, return_stages=True
+    )
     return (
         time.perf_counter() - wall,
         time.process_time() - cpu,
@@ -90,19 +95,26 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=None, help="runs per scan (default 5)")
     parser.add_argument("--quick", action="store_true", help="2 runs per scan")
     parser.add_argument("--scan", nargs="*", default=None, help="scan files instead of the samples")
+    parser.add_argument("--methods", default=None, help="methods timed side by side, a,b,...")
     args = parser.parse_args(argv)
+    if args.baseline and args.methods:
+        parser.error("--baseline compares checkouts, --methods methods: one at a time")
+    methods = args.methods.split(",") if args.methods else [None]
     repeats = args.repeats or (2 if args.quick else 5)
     paths = [Path(p) for p in args.scan] if args.scan else SAMPLES
     importlib.import_module("geomark.estimate")
     importlib.import_module("geomark.io")
-    versions = {"current": geomark}
+    # label -> (package, method); the first label is what the others are compared with
+    versions = {method or "current": (geomark, method) for method in methods}
     if args.baseline:
-        versions = {"baseline": load_baseline(args.baseline), **versions}
-    # each version reads its own Scan (its estimate checks the class)
-    scans = {name: [pkg.io.read_scan(p) for p in paths] for name, pkg in versions.items()}
-    print(f"scans: {', '.join(f'{p.name} ({len(s):,})' for p, s in zip(paths, scans['current']))}")
-    for name, pkg in versions.items():  # warm-up: imports, caches
-        pkg.estimate.estimate_markers(scans[name][0], rng=0)
+        versions = {"baseline": (load_baseline(args.baseline), None), **versions}
+    first = next(iter(versions))
+    # each package reads its own Scan (its estimate checks the class)
+    scans = {name: [pkg.io.read_scan(p) for p in paths] for name, (pkg, _) in versions.items()}
+    shown = scans[next(reversed(versions))]
+    print(f"scans: {', '.join(f'{p.name} ({len(s):,})' for p, s in zip(paths, shown))}")
+    for name, (pkg, method) in versions.items():  # warm-up: imports, caches
+        pkg.estimate.estimate_markers(scans[name][0], method=method, rng=0)
 
     runs = {name: [] for name in versions}  # (scan index, wall, cpu, stages)
     worst = 0.0
@@ -111,10 +123,11 @@ def main(argv=None):
         for index in range(len(paths)):
             result = {}
             for name in order:
-                *timing, markers = timed_run(versions[name], scans[name][index], seed)
+                package, method = versions[name]
+                *timing, markers = timed_run(package, scans[name][index], seed, method)
                 runs[name].append((index, *timing))
                 result[name] = markers
-            if len(result) == 2:
+            if args.baseline:
                 worst = max(worst, float(np.nanmax(np.abs(result["baseline"] - result["current"]))))
             order.reverse()  # alternate who goes first
 
@@ -130,7 +143,7 @@ def main(argv=None):
         print(
             f"{name:<8s} {len(walls)} runs: wall median {medians[name][0]:.3f} s "
             f"(min {min(walls):.3f}, max {max(walls):.3f}); CPU median {medians[name][1]:.3f} s "
-            f"(target median <= {TARGET} s)"
+            f"(target median <= {TARGETS.get(name, TARGETS['maier2011'])} s)"
         )
         print(f"    per scan, wall median s: {per_scan}")
         stages = runs[name][0][3]
@@ -148,14 +161,20 @@ def main(argv=None):
             f"baseline / current, median: wall {wall_ratio:.2f}x, CPU {cpu_ratio:.2f}x; "
             f"largest marker difference {worst:.3g} (input units)"
         )
+    for name in list(versions)[1:] if not args.baseline else ():
+        print(
+            f"{name} / {first}, median: wall {medians[name][0] / medians[first][0]:.2f}x, "
+            f"CPU {medians[name][1] / medians[first][1]:.2f}x"
+        )
 
     tracemalloc.start()
-    geomark.estimate.estimate_markers(scans["current"][0], rng=0)
+    package, method = versions[first]
+    package.estimate.estimate_markers(scans[first][0], method=method, rng=0)
     _, traced_peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     max_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # kB on Linux
     print(
-        f"peak memory (current): traced {traced_peak / 2**20:.0f} MiB, max RSS of this "
+        f"peak memory ({first}): traced {traced_peak / 2**20:.0f} MiB, max RSS of this "
         f"process {max_rss / 2**20:.0f} MiB (target <= 1024 MiB)"
     )
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else "?"

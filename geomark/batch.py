@@ -486,11 +486,15 @@ def _estimate(job, settings):
     read = len(scan)
     if settings.max_points is not None and read > settings.max_points:
         scan = _thinned(scan)
-    estimate = settings.estimate
-    if estimate is None:
-        from .estimate import estimate_markers as estimate
+    from .estimate import METHODS, estimate_markers
+
+    estimate = settings.estimate or estimate_markers
+    # a method without segmenter runs (geomark, golden) takes no n_runs: one
+    # run is its own; asked for more, it says so
+    takes_runs = "n_runs" in METHODS[settings.method].estimator._get_param_names()
+    runs = {"n_runs": settings.runs} if takes_runs or settings.runs != 1 else {}
     rng = scan_seed(job.stem, settings.seed)
-    markers = estimate(scan, method=settings.method, rng=rng, n_runs=settings.runs)
+    markers = estimate(scan, method=settings.method, rng=rng, **runs)
     return markers, (read, len(scan))
 
 

@@ -36,6 +36,7 @@ from .cluster.som import SOM1D
 from .errors import InputError
 from .label import GEOMARK_RULES, RULE_NAMES, as_rules
 from .shape.hull import ALPHA
+from .uncertainty import with_uncertainty
 
 
 def estimate_markers(scan, *, method=None, rng=None, return_stages=False, **params):
@@ -76,14 +77,16 @@ def estimate_markers(scan, *, method=None, rng=None, return_stages=False, **para
     >>> import geomark as gm
     >>> ms = gm.estimate_markers(gm.read_scan("data_samples/subject_001.ply"), rng=0)
     >>> ms.method, ms.units, len(ms.to_array())
-    ('skeleton', 'mm', 13)
+    ('geomark', 'mm', 13)
     """
     method = DEFAULT_METHOD if method is None else method
     if not isinstance(method, str) or method not in METHODS:
         raise InputError(f"expected method one of {sorted(METHODS)}, got {method!r}")
     entry = METHODS[method]
     accepted = set(entry.estimator._get_param_names()) - {"random_state"}
-    rule_changes = {name: params.pop(name) for name in list(params) if name in RULE_NAMES}
+    # rules by name only for an estimator that takes rules (golden's heights are its own)
+    rule_names = RULE_NAMES if "rules" in accepted else ()
+    rule_changes = {name: params.pop(name) for name in list(params) if name in rule_names}
     pipeline.check_keywords(params, accepted, f"parameters of {method!r}")
     params = {"name": entry.name} | dict(entry.params) | params
     if rule_changes:
@@ -144,7 +147,9 @@ class MarkerEstimator(BaseEstimator):
     - among them ``name`` (what the markers' ``method`` says) and
     ``random_state`` - and implement ``_estimate(scan) -> Stages``; ``fit``
     stores ``stages_`` (a :class:`~geomark.pipeline.Stages`) and
-    ``markers_`` (its :class:`~geomark.markers.MarkerSet`).
+    ``markers_`` (its :class:`~geomark.markers.MarkerSet`), with the
+    calibrated 68 % radii of :mod:`geomark.uncertainty` when the estimator
+    is a registered method with its preset parameters.
     """
 
     def fit(self, scan, y=None):
@@ -156,9 +161,23 @@ class MarkerEstimator(BaseEstimator):
         y : None
             Ignored (scikit-learn signature).
         """
-        self.stages_ = self._estimate(scan)
-        self.markers_ = self.stages_.markers
+        stages = self._estimate(scan)
+        if self._is_preset():
+            # the calibrated radii are those of the method as registered
+            markers = with_uncertainty(stages.markers, points=getattr(stages, "prepared", None))
+            stages = dataclasses.replace(stages, markers=markers)
+        self.stages_ = stages
+        self.markers_ = stages.markers
         return self
+
+    def _is_preset(self):
+        """Whether this is a registered method with its preset parameters."""
+        method = METHODS.get(self.get_params().get("name"))
+        if method is None or method.estimator is not type(self):
+            return False
+        preset = type(self)(**method.params).get_params() | {"name": method.name}
+        ours = self.get_params()
+        return all(ours[key] == preset[key] for key in preset if key != "random_state")
 
 
 class Maier2011(MarkerEstimator):
@@ -258,14 +277,7 @@ class Maier2011(MarkerEstimator):
             np.random.default_rng(seed) for seed in rng.integers(0, 2**63 - 1, size=1 + n_runs)
         )
         clock = _Clock()
-        prepared = pipeline.preprocess(scan, self.preprocess_params, rng=prepare_rng)
-        clock.lap("preprocess")
-        projection = pipeline.project(prepared)
-        clock.lap("project")
-        outline = pipeline.hull(projection.points2d, alpha=self.alpha, decimate=self.hull_decimate)
-        clock.lap("hull")
-        graph = pipeline.skeleton(outline, kind=self.skeleton, spacing=self.skeleton_spacing)
-        clock.lap("skeleton")
+        prepared, projection, outline, graph = silhouette_stages(self, scan, prepare_rng, clock)
         runs = []
         for run_rng in run_rngs:
             points2d = projection.points2d
@@ -309,10 +321,89 @@ class Maier2011(MarkerEstimator):
         return SOM1D(n_nodes=self.n_nodes, **som_params)
 
 
+class Geomark(MarkerEstimator):
+    """The 3-D method: the markers from the body's parts in horizontal sections.
+
+    Preprocess, then :func:`~geomark.pipeline.take_apart` (legs followed up
+    from the feet, arms found beside the trunk and beyond the creases where
+    they lie against it, the head above the neck) and
+    :func:`~geomark.pipeline.place_joints` (each marker from its own part's
+    geometry: section centres, the pelvis' width and depth, the shoulder's
+    breadth and top, the arm's centre line), then the anatomy checks. No
+    step reads the coronal silhouette, so arms pressed against the body or
+    held in front of it are still found; no step is random.
+
+    Parameters
+    ----------
+    preprocess_params : dict, optional
+        Further keyword arguments of :func:`geomark.preprocess.prepare_scan`.
+    name : str
+        The markers' ``method``.
+    random_state : int or numpy.random.Generator, optional
+        Seed of preprocessing's random choices (its platform search).
+
+    Examples
+    --------
+    >>> Geomark().name
+    'geomark'
+    """
+
+    def __init__(self, *, preprocess_params=None, name="geomark", random_state=None):
+        self.preprocess_params = preprocess_params
+        self.name = name
+        self.random_state = random_state
+
+    def _estimate(self, scan):
+        start = time.perf_counter()
+        clock = _Clock()
+        prepared = pipeline.preprocess(scan, self.preprocess_params, rng=self.random_state)
+        clock.lap("preprocess")
+        parts = pipeline.take_apart(prepared)
+        clock.lap("parts")
+        points, flags = pipeline.place_joints(parts, prepared)
+        clock.lap("joints")
+        checks = pipeline.check(points, prepared)
+        clock.lap("check")
+        markers = pipeline.markers_in_input(
+            prepared, points, [flags, checks], method=self.name,
+            scan=getattr(scan, "name", ""), seconds=time.perf_counter() - start,
+        )  # fmt: skip
+        return pipeline.SolidStages(prepared, parts, points, checks, markers, clock.seconds)
+
+
+def silhouette_stages(estimator, scan, rng, clock):
+    """Preprocess, project, hull and skeleton: the stages the 2-D methods share.
+
+    ``estimator`` gives their parameters (``preprocess_params``, ``alpha``,
+    ``hull_decimate``, ``skeleton``, ``skeleton_spacing``), ``rng`` seeds
+    preprocessing and ``clock`` (a :class:`_Clock`) times each stage.
+
+    Returns
+    -------
+    PreparedScan, Projection, Hull, SkeletonGraph
+    """
+    prepared = pipeline.preprocess(scan, estimator.preprocess_params, rng=rng)
+    clock.lap("preprocess")
+    projection = pipeline.project(prepared)
+    clock.lap("project")
+    outline = pipeline.hull(
+        projection.points2d, alpha=estimator.alpha, decimate=estimator.hull_decimate
+    )
+    clock.lap("hull")
+    graph = pipeline.skeleton(outline, kind=estimator.skeleton, spacing=estimator.skeleton_spacing)
+    clock.lap("skeleton")
+    return prepared, projection, outline, graph
+
+
 #: Marker estimation methods by name (:func:`register_method` adds one);
 #: ``estimate_markers(method=...)`` picks one.
 METHODS = {}
 
+register_method(
+    "geomark",
+    Geomark,
+    description="3-D: the markers from the body's parts in horizontal sections of the scan",
+)
 register_method(
     "skeleton",
     Maier2011,
@@ -327,7 +418,7 @@ register_method(
 )
 
 #: What :func:`estimate_markers` and the command line use unless told.
-DEFAULT_METHOD = "skeleton"
+DEFAULT_METHOD = "geomark"
 
 
 class _Clock:
@@ -341,3 +432,14 @@ class _Clock:
         now = time.perf_counter()
         self.seconds[name] = self.seconds.get(name, 0.0) + now - self._last
         self._last = now
+
+
+# last: geomark.golden subclasses MarkerEstimator and times its stages with _Clock
+from .golden import Golden  # noqa: E402
+
+register_method(
+    "golden",
+    Golden,
+    {},
+    description="the thesis' no-SOM variant: markers at proportional heights on the skeleton",
+)

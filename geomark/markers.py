@@ -3,7 +3,8 @@ their lift from the coronal plane back to 3-D.
 
 This module owns the marker contract of DESIGN.md: the marker names, their
 order, the sides and twins of the sided markers, and the marker JSON
-(``{"scan", "units", "method", "markers", "flags", "frame", "seconds"}``; an
+(``{"scan", "units", "method", "markers", "flags", "frame", "seconds"}``, and
+``"uncertainty"`` when known; an
 estimate's ``frame`` also holds the ``stature`` and ``floor`` it was measured
 with, in its units along its ``up``).
 """
@@ -94,6 +95,11 @@ class MarkerSet:
         How the markers relate to the scan (transform found by preprocessing).
     seconds : float
         Wall time spent producing the markers.
+    uncertainty : dict of str to float
+        Per-marker 68 % radius, in ``units``: the true marker lies within
+        this 3-D distance of the estimate with probability about 0.68 (a
+        radius in 3-D, not a per-axis sigma; :mod:`geomark.uncertainty`).
+        Only the markers whose uncertainty is known; empty when none is.
     """
 
     markers: dict
@@ -103,6 +109,7 @@ class MarkerSet:
     scan: str = ""
     frame: dict = dataclasses.field(default_factory=dict)
     seconds: float = 0.0
+    uncertainty: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
         check_units(self.units)
@@ -138,6 +145,7 @@ class MarkerSet:
                 f"expected the flags of {odd[0]!r} as a list of strings, got {flags[odd[0]]!r}"
             )
         self.flags = {name: list(f) for name, f in flags.items()}
+        self.uncertainty = _check_uncertainty(self.uncertainty)
 
     @classmethod
     def from_array(cls, array, **kwargs):
@@ -157,8 +165,12 @@ class MarkerSet:
         return self.markers[name]
 
     def to_dict(self):
-        """The marker JSON of DESIGN.md as plain Python objects."""
-        return {
+        """The marker JSON of DESIGN.md as plain Python objects.
+
+        ``"uncertainty"`` is there only when some marker's is known, so the
+        JSON of an estimate without it is what it was before the field.
+        """
+        data = {
             "scan": self.scan,
             "units": self.units,
             "method": self.method,
@@ -169,6 +181,9 @@ class MarkerSet:
             "frame": to_jsonable(self.frame),
             "seconds": float(self.seconds),
         }
+        if self.uncertainty:
+            data["uncertainty"] = dict(self.uncertainty)
+        return data
 
     def to_json(self, **kwargs):
         """The marker JSON of DESIGN.md as a string."""
@@ -190,12 +205,15 @@ class MarkerSet:
         seconds = data.get("seconds", 0.0)
         if isinstance(seconds, bool) or not isinstance(seconds, (int, float)):
             raise InputError(f"expected seconds as a number in marker JSON, got {seconds!r}")
+        # absent (or null) in the JSON of estimates made before it was known
+        uncertainty = data.get("uncertainty")
         frame = data.get("frame", {})
         if not isinstance(frame, dict):
             raise InputError(f"expected frame as an object in marker JSON, got {frame!r}")
         return cls(
             markers,
             flags=data.get("flags", {}),
+            uncertainty={} if uncertainty is None else uncertainty,
             units=data.get("units", "mm"),
             method=data.get("method", ""),
             scan=data.get("scan", ""),
@@ -211,6 +229,29 @@ class MarkerSet:
         except json.JSONDecodeError as exc:
             raise InputError(f"expected marker JSON, got unparsable text ({exc})") from None
         return cls.from_dict(data)
+
+
+def _check_uncertainty(uncertainty):
+    """``uncertainty`` as {name: float} in :data:`MARKER_NAMES` order, or InputError."""
+    if not isinstance(uncertainty, dict):
+        raise InputError(
+            f"expected uncertainty as a mapping of marker name to a radius, got {uncertainty!r}"
+        )
+    unknown = sorted(set(uncertainty) - set(MARKER_NAMES), key=str)
+    if unknown:
+        raise InputError(f"expected uncertainty of marker names from {MARKER_NAMES}, got {unknown}")
+    out = {}
+    for name in MARKER_NAMES:
+        if name not in uncertainty:
+            continue
+        value = uncertainty[name]
+        number = isinstance(value, (int, float, np.integer, np.floating))
+        if isinstance(value, bool) or not number or not np.isfinite(value) or value < 0:
+            raise InputError(
+                f"expected the uncertainty of {name!r} as a finite radius >= 0, got {value!r}"
+            )
+        out[name] = float(value)
+    return out
 
 
 def _is_strings(values):

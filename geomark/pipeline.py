@@ -24,6 +24,14 @@ lift           :func:`lift` (depth, back to 3-D)         :class:`Lift`
 
 :class:`Stages` holds them all for one estimate.
 
+The 3-D method (:class:`geomark.estimate.Geomark`) composes a shorter chain
+on the prepared scan itself, :class:`SolidStages` holding its results::
+
+    scan → preprocess → take_apart → place_joints → check → MarkerSet
+
+:func:`take_apart` finds legs, arms, trunk and head in horizontal sections
+(:mod:`geomark.solid`), :func:`place_joints` the 13 markers on them.
+
 Examples
 --------
 >>> import geomark as gm
@@ -61,6 +69,7 @@ from .preprocess import PreparedScan, prepare_scan
 from .project import CoronalFrame, coronal_frame, to_normalised
 from .shape.hull import ALPHA, alpha_hull, fill_holes, prune_links, prune_nodes
 from .shape.skeleton import SkeletonGraph, scanline_medial_axis, voronoi_medial_axis
+from .solid import Parts, find_parts, joint_markers
 
 #: The medial axes :func:`skeleton` can draw.
 SKELETONS = {"scanline": scanline_medial_axis, "voronoi": voronoi_medial_axis}
@@ -241,6 +250,38 @@ class Stages:
         )  # fmt: skip
 
 
+@dataclasses.dataclass(frozen=True)
+class SolidStages:
+    """Every intermediate result of one estimate of the 3-D method.
+
+    Attributes
+    ----------
+    prepared : PreparedScan
+    parts : geomark.solid.Parts
+        The legs, arms, trunk and head (:func:`take_apart`).
+    points : (13, 3) float
+        The markers in the prepared scan's frame (CAESAR, mm).
+    checks : dict of str to list of str
+        The flags of the anatomy checks (:func:`check`) per marker.
+    markers : MarkerSet
+        The result, in the input's frame and units.
+    seconds : dict of str to float
+        Wall time of each stage.
+    """
+
+    prepared: PreparedScan
+    parts: Parts
+    points: np.ndarray
+    checks: dict
+    markers: MarkerSet
+    seconds: dict
+
+    @property
+    def flags(self):
+        """dict of str to list of str : the markers' flags."""
+        return self.markers.flags
+
+
 class Run(typing.NamedTuple):
     """One Monte-Carlo run: a segmentation and the labels it gave."""
 
@@ -392,6 +433,17 @@ def label(segmentation, graph, outline, rules=None):
         Fewer than :data:`MIN_PARTS` of the five body parts were found.
     """
     labelling = label_markers(segmentation.kept, graph, as_rules(rules), hull=outline.solid)
+    return require_parts(labelling, graph)
+
+
+def require_parts(labelling, graph):
+    """``labelling``, unless it found fewer than :data:`MIN_PARTS` of the body's parts.
+
+    Raises
+    ------
+    NotAHumanScanError
+        Naming the parts found and where the skeleton's limbs end.
+    """
     found = [name for name in PART_NAMES if name in labelling.parts]
     if len(found) < MIN_PARTS:
         ends = np.round(graph.nodes[graph.endpoints()], 2).tolist()
@@ -427,6 +479,18 @@ def lift(markers2d, projection, outline, *, depth_radius=0.01):
     return Lift(markers2d, points, flags)
 
 
+def take_apart(prepared):
+    """The body's parts in 3-D (:func:`geomark.solid.find_parts`): legs, arms,
+    trunk and head, from horizontal sections of the prepared scan."""
+    return find_parts(prepared.points, prepared.stature)
+
+
+def place_joints(parts, prepared):
+    """The 13 markers from the body's 3-D parts (:func:`geomark.solid.joint_markers`):
+    (13, 3) float in the prepared scan's frame, and their flags."""
+    return joint_markers(parts, prepared.points)
+
+
 def check(lifted, prepared):
     """Flags of the markers no real adult's anatomy allows (:mod:`geomark.plausibility`).
 
@@ -438,7 +502,8 @@ def check(lifted, prepared):
 
     Parameters
     ----------
-    lifted : Lift
+    lifted : Lift or (13, 3) float
+        The markers, CAESAR frame, mm.
     prepared : PreparedScan
         The body points and stature the markers were found in.
 
@@ -447,24 +512,49 @@ def check(lifted, prepared):
     dict of str to list of str
         Per marker name, its ``implausible:`` flags.
     """
-    return plausibility_flags(lifted.points, stature=prepared.stature, points=prepared.points)
+    points = getattr(lifted, "points", lifted)
+    return plausibility_flags(points, stature=prepared.stature, points=prepared.points)
 
 
 def marker_set(prepared, runs, lifted, *, checks=None, method, scan="", seconds=0.0):
     """The MarkerSet of an estimate, in the input's frame and units.
 
     Its flags are every flag of any run's labelling, of the lift and of the
-    anatomy ``checks`` (:func:`check`); its
-    ``frame`` is the preprocessing's, with the ``stature`` and ``floor`` (in
-    the input's units, along its ``up``) that features and evaluation read.
+    anatomy ``checks`` (:func:`check`); see :func:`markers_in_input`.
+    """
+    sources = [run.labelling.flags for run in runs] + [lifted.flags, checks or {}]
+    return markers_in_input(
+        prepared, lifted.points, sources, method=method, scan=scan, seconds=seconds
+    )
+
+
+def markers_in_input(prepared, points, flag_sources, *, method, scan="", seconds=0.0):
+    """13 markers found in a prepared scan, as a MarkerSet in the input's frame and units.
+
+    Parameters
+    ----------
+    prepared : PreparedScan
+    points : (13, 3) float
+        The markers in the prepared scan's frame (CAESAR, mm).
+    flag_sources : sequence of dict
+        Flags per marker name; the MarkerSet's flags are their union.
+    method, scan : str
+    seconds : float
+
+    Returns
+    -------
+    MarkerSet
+        Its ``frame`` is the preprocessing's, with the ``stature`` and
+        ``floor`` (in the input's units, along its ``up``) that features and
+        evaluation read.
     """
     flags = {name: set() for name in MARKER_NAMES}
-    for source in [run.labelling.flags for run in runs] + [lifted.flags, checks or {}]:
+    for source in flag_sources:
         for name in MARKER_NAMES:
             flags[name].update(source.get(name, ()))
     frame = prepared.frame
     return MarkerSet.from_array(
-        frame.to_input(lifted.points),
+        frame.to_input(points),
         flags={name: sorted(f) for name, f in flags.items()},
         units=prepared.units,
         method=method,

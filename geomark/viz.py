@@ -38,8 +38,9 @@ def plot_stages(stages, *, truth=None, path=None):
 
     Parameters
     ----------
-    stages : geomark.pipeline.Stages
-        From ``estimate_markers(..., return_stages=True)``.
+    stages : geomark.pipeline.Stages or geomark.pipeline.SolidStages
+        From ``estimate_markers(..., return_stages=True)``; the 3-D method's
+        stages are drawn by :func:`plot_solid_stages`.
     truth : MarkerSet, optional
         Truth markers in the scan's own frame and units, drawn beside the
         estimate in the last panel.
@@ -50,6 +51,10 @@ def plot_stages(stages, *, truth=None, path=None):
     -------
     matplotlib.figure.Figure
     """
+    from .pipeline import SolidStages
+
+    if isinstance(stages, SolidStages):
+        return plot_solid_stages(stages, truth=truth, path=path)
     # a bare Figure (no pyplot) renders with Agg and never opens a window
     from matplotlib.figure import Figure
 
@@ -116,7 +121,7 @@ def _summary(stages, truth):
 
     markers = stages.markers
     line = (
-        f"{markers.method} {markers.scan or 'scan'}: {len(stages.points2d)} points, "
+        f"{markers.method} {markers.scan or 'scan'}: {len(stages.prepared.points)} points, "
         f"{markers.seconds:.2f} s"
     )
     inferred = sum(FLAG_INFERRED in markers.flags[name] for name in MARKER_NAMES)
@@ -128,6 +133,85 @@ def _summary(stages, truth):
             f"; error vs truth: mean {np.nanmean(errors):.1f} mm, max {np.nanmax(errors):.1f} mm"
         )
     return line
+
+
+def plot_solid_stages(stages, *, truth=None, path=None):
+    """Draw the stages of an estimate of the 3-D method (``method="geomark"``).
+
+    Four panels in the prepared scan's frame (mm, the subject's left on the
+    right of the front views): the parts found in horizontal sections, from
+    the front and from the side (legs as their section centres, each arm's
+    points and centre line, trunk and head), then the markers from the
+    front and from the side, with ``truth`` when given.
+
+    Parameters
+    ----------
+    stages : geomark.pipeline.SolidStages
+    truth : MarkerSet, optional
+        Truth markers in the scan's own frame and units.
+    path : str or os.PathLike, optional
+        Write the figure there.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    from .solid import centre_line
+
+    parts = stages.parts
+    fig = Figure(figsize=(13.0, 7.0), layout="constrained")
+    axes = fig.subplots(1, 4, sharey=True)
+    views = ((0, "front: x (+ subject's left)"), (1, "side: y (+ back)")) * 2
+    titles = ("parts, front", "parts, side", "markers, front", "markers, side")
+    body = stages.prepared.points[:: max(1, len(stages.prepared.points) // MAX_PLOT_POINTS)]
+    true = None if truth is None else stages.prepared.frame.to_caesar(truth.to_array())
+    for k, (ax, (axis, label), title) in enumerate(zip(axes, views, titles)):
+        ax.set_title(title)
+        ax.set_xlabel(label)
+        ax.set_aspect("equal")
+        if k >= 2:
+            ax.scatter(body[:, axis], body[:, 2], s=0.3, c="0.8", linewidths=0, rasterized=True)
+            _draw_markers3d(ax, stages.points, stages.flags, axis)
+            if true is not None:
+                ax.plot(true[:, axis], true[:, 2], "+", c="tab:green", ms=9, mew=1.5, label="truth")
+            ax.legend(loc="upper left", fontsize="small", framealpha=0.8)
+            continue
+        for cloud, colour in ((parts.torso, _PART_COLOURS["torso"]), (parts.head, "tab:purple")):
+            shown = cloud[:: max(1, len(cloud) // MAX_PLOT_POINTS)]
+            ax.scatter(shown[:, axis], shown[:, 2], s=0.3, c=colour, alpha=0.4, linewidths=0,
+                       rasterized=True)  # fmt: skip
+        for side, name in ((1, "left"), (-1, "right")):
+            arm, leg = parts.arms[side], parts.legs[side]
+            ax.scatter(arm[:, axis], arm[:, 2], s=0.3, c=_PART_COLOURS[f"{name}_arm"],
+                       linewidths=0, rasterized=True)  # fmt: skip
+            line, _ = centre_line(arm)
+            if len(line):
+                ax.plot(line[:, axis], line[:, 2], "-", c="k", lw=1)
+            ax.plot(leg[:, 1 + axis], leg[:, 0], "-", c=_PART_COLOURS[f"{name}_leg"], lw=1.5,
+                    label=f"{name} leg")  # fmt: skip
+        ax.axhline(parts.crotch, c="tab:orange", lw=0.8, ls=":", label="crotch")
+        ax.axhline(parts.neck, c="tab:purple", lw=0.8, ls=":", label="neck")
+        ax.legend(loc="upper left", fontsize="x-small", framealpha=0.8)
+    axes[0].set_ylabel("height, mm")
+    fig.suptitle(_summary(stages, truth))
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def _draw_markers3d(ax, points, flags, axis):
+    inferred = np.array([FLAG_INFERRED in flags[name] for name in MARKER_NAMES])
+    ax.plot(points[~inferred, axis], points[~inferred, 2], "o", c="tab:red", ms=5,
+            label="estimated")  # fmt: skip
+    if inferred.any():
+        ax.plot(points[inferred, axis], points[inferred, 2], "o", mfc="none", c="tab:red", ms=6,
+                label="inferred")  # fmt: skip
+    if axis == 0:
+        for name, point in zip(MARKER_NAMES, points):
+            ax.annotate(name.replace("_", " "), (point[0], point[2]), fontsize=6, xytext=(3, 2),
+                        textcoords="offset points")  # fmt: skip
 
 
 def _draw_hull(ax, hull, *, lw=1.0):
@@ -635,6 +719,83 @@ def plot_segmenter_comparison(comparison, *, path=None):
         f"{comparison.scan}: centres of seed {results[0].runs[0].seed}; "
         f"errors are the mean over {seeds} seed{'s' * (seeds > 1)}"
     )
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def plot_calibration(
+    levels, observed, *, faint=None, factors=None, within=None, reference=None, by_group=None,
+    title="", path=None,
+):  # fmt: skip
+    """Draw the calibration of uncertainty radii: observed coverage against the nominal.
+
+    Parameters
+    ----------
+    levels : (m,) float
+        Nominal quantile levels q the radii were fitted at.
+    observed : dict of str to (m,) float
+        Per label, the share of true markers found within the radius of each
+        level (drawn as lines; on the diagonal when calibrated).
+    faint : dict of str to (m,) float, optional
+        Further curves (e.g. one per marker), thin and grey.
+    factors : (k,) float, optional
+        Factors of the 68 % radius; with ``within``, a panel of its own.
+    within : dict of str to (k,) float, optional
+        Per label, the share within each factor x the 68 % radius.
+    reference : (k,) float, optional
+        The shares an error of known shape would give at ``factors`` (dashed).
+    by_group : dict of str to dict of str to float, optional
+        Per label, the share within the 68 % radius in each group of markers
+        (flagged, single view, ...): a panel of grouped bars.
+    title : str
+    path : str or os.PathLike, optional
+        Write the figure there.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    extra = [factors is not None and bool(within), bool(by_group)]
+    fig = Figure(figsize=(5.0 * (1 + sum(extra)), 4.6), layout="constrained")
+    axes = list(np.atleast_1d(fig.subplots(1, 1 + sum(extra))))
+    ax = axes.pop(0)
+    for i, curve in enumerate((faint or {}).values()):
+        ax.plot(levels, curve, c="0.8", lw=0.7, label="per marker" if i == 0 else None)
+    ax.plot([0, 1], [0, 1], "k--", lw=1, label="nominal")
+    for label, curve in observed.items():
+        ax.plot(levels, curve, "o-", ms=3, label=label)
+    ax.set(xlim=(0, 1), ylim=(0, 1), xlabel="nominal level q", ylabel="observed coverage")
+    ax.set_title("calibration curve", fontsize="medium")
+    ax.legend(fontsize="x-small", loc="upper left")
+    if extra[0]:
+        ax = axes.pop(0)
+        if reference is not None:
+            ax.plot(factors, reference, "k--", lw=1, label="3-D Gaussian")
+        for label, curve in within.items():
+            ax.plot(factors, curve, "o-", ms=3, label=label)
+        ax.axhline(0.68, c="0.6", lw=0.7)
+        ax.axvline(1.0, c="0.6", lw=0.7)
+        ax.set(ylim=(0, 1), xlabel="k (x the 68 % radius)", ylabel="share within k x radius")
+        ax.set_title("coverage of scaled radii", fontsize="medium")
+        ax.legend(fontsize="x-small", loc="lower right")
+    if extra[1]:
+        ax = axes.pop(0)
+        groups = list(next(iter(by_group.values())))
+        width = 0.8 / len(by_group)
+        for i, (label, shares) in enumerate(by_group.items()):
+            x = np.arange(len(groups)) + (i - (len(by_group) - 1) / 2) * width
+            ax.bar(x, [shares[g] for g in groups], width, label=label)
+        ax.axhline(0.68, c="k", ls="--", lw=1)
+        ax.set_xticks(np.arange(len(groups)), groups, rotation=30, ha="right")
+        ax.set(ylim=(0, 1.35), ylabel="share within the 68 % radius")
+        ax.set_yticks(np.linspace(0, 1, 6))  # the room above 1 is the legend's
+        ax.set_title("68 % coverage by group of markers", fontsize="medium")
+        ax.legend(fontsize="x-small", loc="upper center", ncols=2)
+    if title:
+        fig.suptitle(title)
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig

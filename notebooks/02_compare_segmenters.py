@@ -221,7 +221,12 @@ plt.show()
 # %%
 scan = gm.read_scan(f"{SAMPLES[index]}.ply")
 markers, stages = gm.estimate_markers(
-    scan, segmenter=SEGMENTERS["K-means"], rules="thesis", rng=SEED, return_stages=True
+    scan,
+    method="skeleton",
+    segmenter=SEGMENTERS["K-means"],
+    rules="thesis",
+    rng=SEED,
+    return_stages=True,
 )
 viz.plot_stages(stages, truth=results["K-means", "thesis"][index]["truth"])
 

@@ -32,7 +32,7 @@ GOOD = [f"s{i:02d}" for i in range(6)]
 CORRUPT = b"ply\nformat ascii 1.0\nelement vertex 10\nproperty float x\nend_header\n1\n"
 
 
-def faulty_estimate(scan, *, method, rng, n_runs):
+def faulty_estimate(scan, *, method, rng, **runs):
     """estimate_markers, unless a flag file beside the scan stages a fault."""
     path = Path(scan.metadata["path"])
     die = path.with_suffix(".die")
@@ -41,7 +41,7 @@ def faulty_estimate(scan, *, method, rng, n_runs):
         os._exit(1)  # the worker process dies, as if killed
     if path.with_suffix(".hang").exists():
         time.sleep(600)
-    return estimate_markers(scan, method=method, rng=rng, n_runs=n_runs)
+    return estimate_markers(scan, method=method, rng=rng, **runs)
 
 
 @pytest.fixture(scope="module")
@@ -206,7 +206,7 @@ def test_cli_batch_reads_a_manifest_logs_json_lines_and_reports_failures(scans, 
         ("1001", "female", "italy"), ("1002", "male", "italy"),
     ]  # fmt: skip
     assert json.loads((out / SETTINGS_FILE).read_text()) == {
-        "method": "skeleton",
+        "method": "geomark",
         "runs": 1,
         "seed": 0,
         "max_points": 1_000_000,

@@ -54,7 +54,7 @@ def test_estimate_prints_marker_json_writes_files_and_compares_with_truth(tmp_pa
     printed = json.loads(proc.stdout)
     written = json.loads((tmp_path / "m.json").read_text())
     assert {"scan", "units", "method", "markers", "flags", "frame", "seconds"} <= set(printed)
-    assert printed["markers"] == written["markers"] and printed["method"] == "skeleton"
+    assert printed["markers"] == written["markers"] and printed["method"] == "geomark"
     assert printed["scan"] == "subject_001.ply" and printed["seconds"] > 0
     truth = json.loads((SAMPLES / "subject_001.json").read_text())["truth"]["markers"]
     for name in MARKER_NAMES:
@@ -69,7 +69,7 @@ def test_estimate_table_and_same_seed_same_markers(tmp_path):
         "estimate", scan, "--truth", SAMPLES / "subject_003.json", "--table", check=True
     )
     lines = table.stdout.splitlines()
-    assert lines[0].startswith("subject_003.ply: skeleton")
+    assert lines[0].startswith("subject_003.ply: geomark")
     assert [line.split()[0] for line in lines[2:15]] == list(MARKER_NAMES)
     assert lines[15].split()[0] == "mean" and float(lines[15].split()[1]) < 60.0
     a = json.loads(run_cli("estimate", scan, "--rng", 5, check=True).stdout)

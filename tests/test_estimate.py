@@ -41,7 +41,9 @@ def body():
 
 @pytest.fixture(scope="module")
 def estimate(body):
-    return estimate_markers(body.points, rng=0, return_stages=True, **own_heights(body))
+    return estimate_markers(
+        body.points, rng=0, return_stages=True, **own_heights(body), method="skeleton"
+    )
 
 
 def test_markers_close_to_the_known_joints(body, estimate):
@@ -54,7 +56,9 @@ def test_markers_close_to_the_known_joints(body, estimate):
 
 
 def test_thesis_heights_place_knees_and_hips_at_its_heights(body):
-    markers = estimate_markers(body.points, rng=0, knee_height=0.25, hip_height=0.45)
+    markers = estimate_markers(
+        body.points, rng=0, knee_height=0.25, hip_height=0.45, method="skeleton"
+    )
     z = body.truth.to_array()[:, 2]
     # thesis §3.3.4 searches knees at 0.25 and hips at 0.45 of stature; this
     # body (an ANSUR II adult) has them higher: so they are that much too low
@@ -120,8 +124,10 @@ def test_stature_and_floor_are_in_the_scans_units():
 
 
 def test_same_seed_same_markers_and_runs_are_averaged(body):
-    a, stages = estimate_markers(body.points, rng=5, n_runs=3, return_stages=True)
-    b = estimate_markers(body.points, rng=5, n_runs=3)
+    a, stages = estimate_markers(
+        body.points, rng=5, n_runs=3, return_stages=True, method="skeleton"
+    )
+    b = estimate_markers(body.points, rng=5, n_runs=3, method="skeleton")
     np.testing.assert_array_equal(a.to_array(), b.to_array())
     assert len(stages.runs) == 3
     np.testing.assert_allclose(stages.markers2d, stages.run_markers2d.mean(axis=0))
@@ -140,8 +146,8 @@ def test_estimator_class_and_registry(body):
     assert isinstance(thesis, Method) and thesis.estimator is skeleton.estimator is Maier2011
     assert dict(thesis.params) == {} and "\n" not in thesis.description
     assert skeleton.params["rules"] == GEOMARK_RULES and skeleton.params["n_runs"] == 1
-    assert DEFAULT_METHOD == "skeleton"
-    assert estimate_markers(body.points, rng=0).method == "skeleton"
+    assert DEFAULT_METHOD == "geomark"
+    assert estimate_markers(body.points, rng=0).method == "geomark"
 
 
 def test_register_a_method(body):
@@ -197,7 +203,7 @@ def test_register_a_method(body):
     ids=lambda v: str(v)[:40] if isinstance(v, dict) else None,
 )
 def test_bad_parameters_are_one_line_input_errors(body, params, message):
-    params = {"rng": 0} | params
+    params = {"rng": 0, "method": "skeleton"} | params
     with pytest.raises(InputError, match=message) as info:
         estimate_markers(body.points[::6], **params)
     assert "\n" not in str(info.value)
@@ -222,7 +228,7 @@ def test_complex_coordinates_are_refused(body):
 )
 def test_robust_to_scan_conditions(case):
     body = make_body(N_POINTS, rng=3, **case)
-    markers = estimate_markers(body.points, rng=0, **own_heights(body))
+    markers = estimate_markers(body.points, rng=0, **own_heights(body), method="skeleton")
     assert markers.units == body.truth.units
     errors = marker_errors(markers, body.truth)
     assert np.all(np.isfinite(markers.to_array()))
@@ -231,7 +237,7 @@ def test_robust_to_scan_conditions(case):
 
 def test_missing_forearm_is_inferred_and_flagged():
     body = make_body(N_POINTS, rng=4, missing=("left_forearm",))
-    markers = estimate_markers(body.points, rng=0, **own_heights(body))
+    markers = estimate_markers(body.points, rng=0, **own_heights(body), method="skeleton")
     assert FLAG_INFERRED in markers.flags["left_wrist"]
     assert FLAG_INFERRED not in markers.flags["right_wrist"]
     assert not markers.flags["left_shoulder"]
@@ -254,7 +260,7 @@ def test_not_a_human_scan():
 
 def test_legs_together_are_inferred_not_invented():
     body = make_body(N_POINTS, leg_spread=0.045, rng=1)  # ankles touching: one "leg"
-    markers = estimate_markers(body.points, rng=0)
+    markers = estimate_markers(body.points, rng=0, method="skeleton")
     inferred = [name for name in MARKER_NAMES if FLAG_INFERRED in markers.flags[name]]
     assert inferred and all(name.endswith(("hip", "knee", "ankle")) for name in inferred)
     assert np.all(np.isfinite(markers.to_array()))
@@ -282,15 +288,19 @@ def test_maier2011_reads_the_som_so_its_seed_matters_and_its_runs_are_averaged(b
 
 
 def test_voronoi_medial_axis_works_too(body):
-    markers = estimate_markers(body.points, rng=0, skeleton="voronoi", **own_heights(body))
+    markers = estimate_markers(
+        body.points, rng=0, skeleton="voronoi", **own_heights(body), method="skeleton"
+    )
     errors = marker_errors(markers, body.truth)
     assert np.all(errors < 50.0), dict(zip(MARKER_NAMES, errors.round(1)))
 
 
 def test_default_heights_find_knees_and_hips_closer_than_the_thesis_heights(body):
-    refined = marker_errors(estimate_markers(body.points, rng=0), body.truth)
+    refined = marker_errors(estimate_markers(body.points, rng=0, method="skeleton"), body.truth)
     thesis_heights = {"knee_height": 0.25, "hip_height": 0.45, "hip_rule": "ankle_knee"}
-    thesis = marker_errors(estimate_markers(body.points, rng=0, **thesis_heights), body.truth)
+    thesis = marker_errors(
+        estimate_markers(body.points, rng=0, **thesis_heights, method="skeleton"), body.truth
+    )
     legs = [MARKER_NAMES.index(f"{s}_{j}") for s in ("left", "right") for j in ("hip", "knee")]
     assert np.all(refined[legs] < 50.0), dict(zip(MARKER_NAMES, refined.round(1)))
     assert refined[legs].mean() < thesis[legs].mean() / 2
@@ -298,14 +308,14 @@ def test_default_heights_find_knees_and_hips_closer_than_the_thesis_heights(body
 
 def test_shoulders_from_the_shoulders_width(body):
     rules = LabelRules(shoulder_rule="width", **own_heights(body))
-    markers = estimate_markers(body.points, rng=0, rules=rules)
+    markers = estimate_markers(body.points, rng=0, rules=rules, method="skeleton")
     errors = dict(zip(MARKER_NAMES, marker_errors(markers, body.truth)))
     assert errors["left_shoulder"] < 40.0 and errors["right_shoulder"] < 40.0
 
 
 def test_arms_against_the_torso_still_give_shoulders():
     body = make_body(N_POINTS, arm_abduction=4.0, rng=6)  # arms merge with the torso
-    markers = estimate_markers(body.points, rng=0, **own_heights(body))
+    markers = estimate_markers(body.points, rng=0, **own_heights(body), method="skeleton")
     errors = dict(zip(MARKER_NAMES, marker_errors(markers, body.truth)))
     assert np.all(np.isfinite(markers.to_array()))
     for side in ("left", "right"):
@@ -320,7 +330,7 @@ def test_a_sample_scan_against_its_landmark_truth():
     scan = read_scan(SAMPLES / "subject_001.ply")
     data = json.loads((SAMPLES / "subject_001.json").read_text())
     truth = MarkerSet.from_dict(data["truth"])
-    markers = estimate_markers(scan, rng=0)
+    markers = estimate_markers(scan, rng=0, method="skeleton")
     errors = marker_errors(markers, truth)
     assert markers.scan == "subject_001.ply" and not any(markers.flags.values())
     assert np.all(errors < 60.0), dict(zip(MARKER_NAMES, errors.round(1)))
@@ -339,8 +349,8 @@ def _noisy_subject_003():
 
 def test_a_noisy_sample_scan_with_outliers_keeps_its_silhouette_and_legs():
     points, noisy, n_strays, truth = _noisy_subject_003()
-    _, clean = estimate_markers(points, rng=0, return_stages=True)
-    markers, stages = estimate_markers(noisy, rng=0, return_stages=True)
+    _, clean = estimate_markers(points, rng=0, return_stages=True, method="skeleton")
+    markers, stages = estimate_markers(noisy, rng=0, return_stages=True, method="skeleton")
     # the outlier filter keeps strays from pulling the hull away from the body
     assert stages.prepared.removed["outliers"] > 0.85 * n_strays
     hull, clean_hull = stages.hull.polygon, clean.hull.polygon

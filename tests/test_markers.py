@@ -58,6 +58,7 @@ def test_json_round_trip_keeps_every_field_and_nan_is_null():
         seconds=0.5,
     )
     data = json.loads(ms.to_json())
+    # no uncertainty known: no key, the JSON as before the field existed
     assert set(data) == {"scan", "units", "method", "markers", "flags", "frame", "seconds"}
     assert data["markers"]["right_elbow"] == [None, None, None]
     assert data["frame"] == {"stature": 1.75, "floor": 0.1, "up": [0.0, 0.0, 1.0]}
@@ -130,6 +131,9 @@ def test_lift_markers_back_to_the_input_frame_with_flags():
         ({"units": "furlong"}, "units 'mm', 'cm' or 'm'"),
         ({"seconds": "long"}, "seconds as a number"),
         ({"frame": [1, 2]}, "frame as an object"),
+        ({"uncertainty": [1.0]}, "uncertainty as a mapping"),
+        ({"uncertainty": {"nose": 1.0}}, "uncertainty of marker names"),
+        ({"uncertainty": {"head": -1.0}}, "uncertainty of 'head' as a finite radius >= 0"),
     ],
 )
 def test_malformed_marker_json_is_an_input_error(change, message):

@@ -33,22 +33,26 @@ def test_the_stages_composed_by_hand_give_the_estimate(body):
     )
     labelling = pipeline.label(segmentation, graph, outline)
     lifted = pipeline.lift(labelling.to_array(), projection, outline)
-    expected = estimate_markers(body.points, rng=4)
+    expected = estimate_markers(body.points, rng=4, method="skeleton")
     np.testing.assert_array_equal(prepared.frame.to_input(lifted.points), expected.to_array())
 
 
 def test_kmeans_is_a_segmenter(body):
     kmeans = KMeans(n_clusters=22, n_init=1)
-    markers, stages = estimate_markers(body.points, rng=0, segmenter=kmeans, return_stages=True)
+    markers, stages = estimate_markers(
+        body.points, rng=0, segmenter=kmeans, return_stages=True, method="skeleton"
+    )
     assert stages.segmentation.centres.shape == (22, 2)
     assert stages.segmentation.links.shape == (0, 2)
     assert kmeans.get_params()["random_state"] is None  # cloned, not changed
-    again = estimate_markers(body.points, rng=0, segmenter=kmeans)
+    again = estimate_markers(body.points, rng=0, segmenter=kmeans, method="skeleton")
     np.testing.assert_array_equal(markers.to_array(), again.to_array())
     errors = marker_errors(markers, body.truth)
     assert np.all(errors < 60.0), dict(zip(MARKER_NAMES, errors.round(1)))
     # the thesis' rules take the arm joints from the segmenter's centres
-    thesis = estimate_markers(body.points, rng=0, segmenter=kmeans, rules="thesis")
+    thesis = estimate_markers(
+        body.points, rng=0, segmenter=kmeans, rules="thesis", method="skeleton"
+    )
     assert np.median(marker_errors(thesis, body.truth)) < 100.0
 
 
@@ -62,12 +66,14 @@ def test_any_object_with_centres_is_a_segmenter(body):
             self.cluster_centers_ = g
             return self
 
-    _, stages = estimate_markers(body.points, rng=0, segmenter=Grid(), return_stages=True)
+    _, stages = estimate_markers(
+        body.points, rng=0, segmenter=Grid(), return_stages=True, method="skeleton"
+    )
     assert stages.segmentation.centres.shape == (36, 2)
     with pytest.raises(InputError, match="cluster_centers_ or nodes_"):
-        estimate_markers(body.points, rng=0, segmenter=StandardScaler())
+        estimate_markers(body.points, rng=0, segmenter=StandardScaler(), method="skeleton")
     with pytest.raises(InputError, match="fit"):
-        estimate_markers(body.points, rng=0, segmenter="kmeans")
+        estimate_markers(body.points, rng=0, segmenter="kmeans", method="skeleton")
 
 
 def test_the_label_stage_refuses_fewer_than_three_body_parts():

@@ -11,7 +11,7 @@ from geomark.viz import PANELS, plot_stages
 @pytest.fixture(scope="module")
 def stages_and_truth():
     body = make_body(20_000, rng=2, missing=("right_forearm",))
-    _, stages = estimate_markers(body.points, rng=0, return_stages=True)
+    _, stages = estimate_markers(body.points, rng=0, return_stages=True, method="skeleton")
     return stages, body.truth
 
 
@@ -59,3 +59,20 @@ def test_report_figures_have_a_panel_per_marker_and_the_sigma_lines(tmp_path):
     fig = plot_mahalanobis(rng.chisquare(3, size=(40, 13)) ** 0.5, path=tmp_path / "m.png")
     lines = sorted(line.get_xdata()[0] for line in fig.axes[0].get_lines())
     np.testing.assert_allclose(lines, sigma_bounds(3))
+
+
+def test_plot_stages_draws_the_3d_methods_own_stages(tmp_path):
+    body = make_body(20_000, rng=2)
+    markers, stages = estimate_markers(body.points, rng=0, return_stages=True)
+    path = tmp_path / "solid.png"
+    fig = plot_stages(stages, truth=body.truth, path=path)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles == ["parts, front", "parts, side", "markers, front", "markers, side"]
+    assert fig.get_suptitle().startswith("geomark ") and "error vs truth" in fig.get_suptitle()
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert {"left leg", "right leg", "crotch", "neck"} <= set(legend)
+    # the markers drawn are the estimate's, in the prepared frame
+    drawn = next(line for line in fig.axes[2].lines if line.get_label() == "estimated")
+    np.testing.assert_allclose(drawn.get_xdata(), stages.points[:, 0])
+    np.testing.assert_allclose(drawn.get_ydata(), stages.points[:, 2])

@@ -1,0 +1,211 @@
+"""The 13 markers from the body's 3-D parts (:mod:`geomark.solid.parts`).
+
+Every marker is placed from the geometry of its own part, in mm in the
+CAESAR frame of the prepared scan:
+
+* **ankles, knees**: the leg's section centres (circle fits, right for a
+  single view too), at the height of the joint;
+* **hips**: the hip joint centre from the pelvis - its width and depth at
+  the joint's height - as the published pelvic regressions place it;
+* **shoulders**: the acromion - the highest point of the shoulder over the
+  arm's axis - moved down by 17 % of its distance to the elbow, the
+  constant-offset definition (Rab et al. 2002) the truth markers use;
+* **elbows, wrists**: along the arm's centre line, which follows a bent
+  arm round its bend, back from the hand's end by the hand's length and
+  on between shoulder and wrist;
+* **head**: the centre of the sphere through the head's points, which a
+  single view finds as well as an all-round scan.
+
+The proportions (heights of the knees and ankles, the hand's length, where
+the elbow falls between shoulder and wrist, the hip's place in the pelvis)
+are fractions of stature or of the part's own size; they are fitted on the
+``tune`` population of :mod:`geomark.synth.yardstick` and reported on
+``report`` (docs/geomark.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..markers import MARKER_NAMES
+from .parts import centre_line
+
+#: Heights of the ankle and knee joint centres, fractions of stature.
+ANKLE_HEIGHT = 0.041
+KNEE_HEIGHT = 0.2895
+#: The leg's centre at the ankle is read on the shank this far above it (of stature).
+ANKLE_READ = 0.035
+#: The joint centres lie behind (+) the centre of the leg's section at their
+#: height by these fractions of its radius (the epicondyles and malleoli are
+#: not centred on the calf and the kneecap).
+KNEE_BACK = 0.3
+ANKLE_BACK = -0.25
+#: Hip joint centre: its height is HIP_HEIGHT[0] * stature + HIP_HEIGHT[1] *
+#: crotch height (fitted on the tune population: residual 17 mm, against 23
+#: for a fraction of stature alone and 36 for a fixed rise above the crotch,
+#: whose detection is noisy where the thighs touch); its lateral place lies
+#: between the midline and the side of the pelvis, its depth between the
+#: pelvis' front (0) and back (1).
+HIP_HEIGHT = (0.367, 0.326)
+HIP_WIDTH = 0.40
+HIP_DEPTH = 0.33
+#: A single view sees only the pelvis' front; its depth is then this
+#: fraction of its width (median of the all-round tune scans: 0.63).
+PELVIS_DEPTH_PER_WIDTH = 0.63
+#: The elbow is looked for no nearer the arm's end than a hand's length (of stature).
+HAND = 0.095
+#: The elbow lies this far (of stature) from the shoulder joint centre.
+UPPER_ARM = 0.136
+#: The wrist lies this far (of stature) from the elbow.
+FOREARM = 0.179
+#: The shoulder joint centre lies SHOULDER_LATERAL[0] * stature +
+#: SHOULDER_LATERAL[1] * (the shoulders' half breadth in SHOULDER_BAND, of
+#: stature) from the midline, and SHOULDER_DROP * stature under the top of
+#: the shoulder 10 mm lateral of it (the acromion). Fitted on the tune
+#: population (residual 14 mm lateral; the drop 0.025 +- 0.003 of
+#: stature, 17 % of a typical acromion-elbow distance of 0.15).
+SHOULDER_BAND = (0.81, 0.83)
+SHOULDER_LATERAL = (0.0535, 0.4447)
+SHOULDER_DROP = 0.0252
+#: The head marker (between the ears) from the head sphere's centre, of stature.
+HEAD_OFFSET = (0.0, 0.0, -0.008)
+
+
+def joint_markers(parts, points):
+    """The 13 markers of a body's parts.
+
+    Parameters
+    ----------
+    parts : geomark.solid.parts.Parts
+    points : (n, 3) float
+        The body's points (the prepared scan) the parts came from.
+
+    Returns
+    -------
+    (13, 3) float, dict of str to list of str
+        Markers in :data:`~geomark.markers.MARKER_NAMES` order and their
+        flags: ``"inferred"`` for an elbow and wrist placed straight below
+        the shoulder when the arm was not found, ``"not_found"`` (and nan)
+        where a part was missing altogether.
+    """
+    h = parts.stature
+    out = dict.fromkeys(MARKER_NAMES, np.full(3, np.nan))
+    flags = {name: [] for name in MARKER_NAMES}
+    for side, name in ((1, "left"), (-1, "right")):
+        leg = parts.legs[side]
+        out[f"{name}_ankle"] = _leg_joint(leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK, h)
+        out[f"{name}_knee"] = _leg_joint(leg, KNEE_HEIGHT * h, 0.0, KNEE_BACK, h)
+        out[f"{name}_hip"] = hip_centre(parts, side)
+        shoulder, elbow, wrist = arm_joints(parts, side, points)
+        if elbow is None:
+            # no arm to follow: hanging straight down from the shoulder
+            elbow = shoulder - np.array([0.0, 0.0, UPPER_ARM * h])
+            wrist = elbow - np.array([0.0, 0.0, FOREARM * h])
+            flags[f"{name}_elbow"].append("inferred")
+            flags[f"{name}_wrist"].append("inferred")
+        out.update({f"{name}_shoulder": shoulder, f"{name}_elbow": elbow, f"{name}_wrist": wrist})
+    out["head"] = head_centre(parts)
+    for name, point in out.items():
+        if not np.all(np.isfinite(point)):
+            flags[name].append("not_found")
+    return np.array([out[name] for name in MARKER_NAMES]), flags
+
+
+def hip_centre(parts, side):
+    """A hip joint centre from the pelvis' width and depth at the joint's height."""
+    h = parts.stature
+    z = HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * parts.crotch
+    band = parts.torso[np.abs(parts.torso[:, 2] - z) < 0.015 * h]
+    if len(band) < 10:
+        return np.full(3, np.nan)
+    mine = band[side * (band[:, 0] - parts.midline) >= 0]
+    outer = np.quantile(side * (mine[:, 0] - parts.midline), 0.98) if len(mine) else 0.0
+    front, back = np.quantile(band[:, 1], [0.02, 0.98])
+    if not parts.all_round:
+        width = np.subtract(*np.quantile(band[:, 0], [0.98, 0.02]))
+        back = front + PELVIS_DEPTH_PER_WIDTH * width
+    x = parts.midline + side * HIP_WIDTH * outer
+    return np.array([x, front + HIP_DEPTH * (back - front), z])
+
+
+def arm_joints(parts, side, points):
+    """Shoulder, elbow and wrist of one arm; elbow and wrist None when the arm
+    was not found."""
+    h = parts.stature
+    shoulder = shoulder_centre(parts, side, points)
+    cloud = parts.arms[side]
+    if len(cloud) < 30:
+        return shoulder, None, None
+    line, along = centre_line(cloud)
+    if len(line) < 6 or along[-1] < 0.2 * h:
+        return shoulder, None, None
+    hand_along = along[-1] - HAND * h
+    elbow, elbow_along = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
+    wrist, _ = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
+    return shoulder, elbow, wrist
+
+
+def shoulder_centre(parts, side, points):
+    """A shoulder joint centre from the breadth and the top of the shoulder.
+
+    Its lateral place follows the shoulders' breadth just below the acromia
+    (:data:`SHOULDER_BAND`); the acromion is the top of the shoulder just
+    lateral of it, and the joint lies :data:`SHOULDER_DROP` below that.
+    """
+    h = parts.stature
+    z = points[:, 2]
+    band = points[(z > SHOULDER_BAND[0] * h) & (z < SHOULDER_BAND[1] * h)]
+    outward = side * (band[:, 0] - parts.midline)
+    breadth = np.quantile(outward[outward > 0], 0.99) if (outward > 0).sum() > 5 else 0.2 * h
+    lateral = SHOULDER_LATERAL[0] * h + SHOULDER_LATERAL[1] * breadth
+    top = points[(z > 0.7 * h) & (z < parts.neck)]
+    near = np.abs(side * (top[:, 0] - parts.midline) - (lateral + 10.0)) < 10.0
+    if not near.any():
+        return np.array([parts.midline + side * lateral, np.nan, np.nan])
+    acromion = top[near][np.argmax(top[near][:, 2])]
+    return np.array([parts.midline + side * lateral, acromion[1], acromion[2] - SHOULDER_DROP * h])
+
+
+def head_centre(parts):
+    """The centre of the sphere through the head's points, offset to the ears."""
+    head = parts.head
+    if len(head) < 20:
+        return np.full(3, np.nan)
+    mean = head.mean(axis=0)
+    d = head - mean
+    a = np.column_stack([2 * d, np.ones(len(d))])
+    solution, *_ = np.linalg.lstsq(a, (d**2).sum(axis=1), rcond=None)
+    centre = mean + solution[:3]
+    if not np.all(np.isfinite(centre)) or np.linalg.norm(solution[:3]) > 0.1 * parts.stature:
+        centre = mean
+    return centre + np.asarray(HEAD_OFFSET) * parts.stature
+
+
+def _leg_joint(leg, z, above, back, h):
+    """A leg's joint at height ``z``: the median section (x, y, radius) within
+    2 % of stature of ``z + above``, moved ``back`` radii backwards."""
+    gap = np.abs(leg[:, 0] - (z + above))
+    near = gap <= 0.02 * h
+    if not near.any():
+        near = gap == gap.min()
+    x, y, radius = np.median(leg[near, 1:4], axis=0)
+    return np.array([x, y + back * radius, z])
+
+
+def _at_distance(line, along, origin, distance, start, stop):
+    """The first point of a centre line, between path lengths ``start`` and
+    ``stop``, ``distance`` mm from ``origin``, and its path length (the last
+    point of that stretch when none is so far)."""
+    stretch = np.flatnonzero((along >= start) & (along <= stop))
+    if not len(stretch):
+        stretch = np.array([len(line) - 1])
+    d = np.linalg.norm(line[stretch] - origin, axis=1)
+    beyond = np.flatnonzero(d >= distance)
+    if not len(beyond):
+        return line[stretch[-1]], along[stretch[-1]]
+    i = beyond[0]
+    if i == 0:
+        return line[stretch[0]], along[stretch[0]]
+    t = (distance - d[i - 1]) / (d[i] - d[i - 1])
+    a, b = stretch[i - 1], stretch[i]
+    return line[a] + t * (line[b] - line[a]), along[a] + t * (along[b] - along[a])

@@ -1,0 +1,365 @@
+"""The body's parts in 3-D: legs, arms, torso and head, from horizontal slabs.
+
+:func:`find_parts` follows the legs up from the feet, slab by slab, to where
+they meet (the crotch), then takes each slab above it apart into the torso
+and what lies beside it: pieces that do not touch the torso in 3-D, and the
+part beyond a :func:`~geomark.solid.sections.crease` where a limb lies
+against it. Those pieces, on each side, are the arm; above the narrowest
+slab under the head (the neck) is the head. No step reads the coronal
+silhouette, so an arm pressed against the body, or a forearm held in front
+of it, is still found.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+from ..errors import NotAHumanScanError
+from .sections import blobs, circle_centre, crease, cut_slabs
+
+#: Slab thickness, as a fraction of stature (about 10 mm).
+SLAB = 0.006
+#: The legs are taken up from this height (above the feet, which can touch).
+LEG_START = 0.06
+#: Where the legs meet above this height, it is the crotch; lower down they
+#: only touch (knees together) and are split between their centres.
+MIN_CROTCH = 0.38
+#: The neck is the narrowest slab of the trunk in this band of stature.
+NECK_BAND = (0.79, 0.93)
+#: An arm's horizontal section is at most this wide (of stature): wider
+#: pieces beyond a crease are the shoulder's slope, not an arm.
+MAX_LIMB_WIDTH = 0.075
+#: No arm reaches above this height (of stature; the acromia are at ~0.82).
+ARM_TOP = 0.86
+#: Two legs are apart (separate pieces) in at least this many slabs below
+#: the crotch: a pole split down its middle is not two legs.
+MIN_APART = 5
+#: A piece nearer than this to a leg's last centre continues the leg (of stature).
+LEG_STEP = 0.07
+
+
+@dataclasses.dataclass(frozen=True)
+class Parts:
+    """A standing body taken apart in 3-D.
+
+    Attributes
+    ----------
+    stature : float
+        mm.
+    midline : float
+        Lateral position of the body's middle (x), mm.
+    crotch : float
+        Height where the legs meet, mm.
+    neck : float
+        Height of the narrowest slab under the head, mm.
+    all_round : bool
+        Whether the back was scanned as well as the front (not a single view).
+    legs : dict of int to (k, 4) float
+        Per side (+1 left, -1 right): the leg's sections from the foot up,
+        rows (z, x, y, radius) with (x, y) the section's circle centre.
+    arms : dict of int to (m, 3) float
+        Per side: the arm's points (none when not found).
+    head : (h, 3) float
+        The points above the neck.
+    torso : (t, 3) float
+        The trunk's points between the crotch and the neck, arms taken off.
+    """
+
+    stature: float
+    midline: float
+    crotch: float
+    neck: float
+    all_round: bool
+    legs: dict
+    arms: dict
+    head: np.ndarray
+    torso: np.ndarray
+
+
+def find_parts(points, stature, *, point_spacing=None):
+    """Take a standing body's points apart into legs, arms, torso and head.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        The prepared scan: mm, CAESAR frame, floor at z = 0.
+    stature : float
+        mm.
+    point_spacing : float, optional
+        Typical distance between neighbouring points, mm (measured when not given).
+
+    Returns
+    -------
+    Parts
+
+    Raises
+    ------
+    NotAHumanScanError
+        Two legs cannot be followed from the feet.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if point_spacing is None:
+        point_spacing = measure_spacing(points)
+    # a sparse scan (a single flash view: ~9 mm pixels) needs thicker slabs
+    # and coarser cells for its slabs to hold whole rings
+    cell = float(np.clip(2.5 * point_spacing, 8.0, 30.0))
+    slabs = cut_slabs(points, max(SLAB * stature, 2.5 * point_spacing))
+    trunk_band = slabs.between(0.55 * stature, 0.75 * stature)
+    midline = float(np.median(trunk_band[:, 0])) if len(trunk_band) else 0.0
+    all_round = seen_all_round(trunk_band, midline, stature)
+    legs, crotch, loose = _follow_legs(slabs, stature, cell, midline, all_round)
+    arms = {side: [loose[side]] for side in (1, -1)}
+    torso, widths = [], []
+    # round the crotch the thighs may still be apart, neither reaching over
+    # the midline: the trunk reaches as far out as the legs' tops
+    reach = max(side * (legs[side][-1, 1] - midline) + legs[side][-1, 3] for side in (1, -1))
+    for i in range(slabs.index(crotch), slabs.index(NECK_BAND[1] * stature) + 1):
+        pts = slabs.take(i)
+        if len(pts) < 5:
+            widths.append((slabs.height(i), np.inf))
+            continue
+        body, beside = _split_trunk(pts, cell, midline, all_round, reach, stature)
+        widths.append((slabs.height(i), np.ptp(body[:, 0]) if len(body) else np.inf))
+        torso.append(body)
+        for side in (1, -1):
+            arms[side].append(beside[side])
+    neck = _neck(np.array(widths), stature)
+    torso = np.concatenate(torso) if torso else np.zeros((0, 3))
+    torso = torso[torso[:, 2] < neck]
+    arm_points = {}
+    for side in (1, -1):
+        cloud = np.concatenate(arms[side]) if arms[side] else np.zeros((0, 3))
+        arm_points[side] = cloud[cloud[:, 2] < min(neck, ARM_TOP * stature)]
+    head = points[points[:, 2] >= neck]
+    return Parts(stature, midline, crotch, neck, all_round, legs, arm_points, head, torso)
+
+
+def seen_all_round(band, midline, stature):
+    """Whether the scanner saw the back as well as the front.
+
+    Round the trunk's midline an all-round scan has points on the chest and
+    on the back, a body depth apart; a single view only the front.
+    """
+    middle = band[np.abs(band[:, 0] - midline) < 0.015 * stature]
+    if len(middle) < 20:
+        return True
+    slab = np.floor(middle[:, 2] / (SLAB * stature)).astype(np.int64)
+    _, first = np.unique(slab, return_inverse=True)
+    low = np.full(first.max() + 1, np.inf)
+    high = np.full(first.max() + 1, -np.inf)
+    np.minimum.at(low, first, middle[:, 1])
+    np.maximum.at(high, first, middle[:, 1])
+    return bool(np.median(high - low) > 0.06 * stature)
+
+
+def measure_spacing(points, *, sample=2000):
+    """Typical distance between neighbouring points, mm: the median distance
+    to the 4th nearest neighbour (on an even sample) - a scan's grid step,
+    and for randomly strewn points the gaps they leave, not the near pairs."""
+    step = max(1, len(points) // sample)
+    tree = cKDTree(points)
+    d, _ = tree.query(points[::step], k=5)
+    return float(np.median(d[:, 4]))
+
+
+def centre_line(cloud, *, start=None, step=15.0, k=8, sample=1500):
+    """A limb's centre line: its points ordered by the distance along the limb.
+
+    The points are joined to their ``k`` nearest neighbours and ordered by
+    the shortest path from ``start`` (default: the highest point) through
+    that graph, so the order follows a bent limb round its bend; the means
+    of every ``step`` mm of that path are the line.
+
+    Returns
+    -------
+    (j, 3) float, (j,) float
+        The line's points from ``start`` outwards, and their path length, mm.
+    """
+    cloud = np.asarray(cloud, dtype=np.float64)
+    if len(cloud) < 10:
+        return np.zeros((0, 3)), np.zeros(0)
+    stride = max(1, len(cloud) // sample)
+    nodes = cloud[::stride]
+    tree = cKDTree(nodes)
+    distance, neighbour = tree.query(nodes, k=min(k + 1, len(nodes)))
+    rows = np.repeat(np.arange(len(nodes)), neighbour.shape[1] - 1)
+    graph = sparse.coo_matrix(
+        (distance[:, 1:].ravel(), (rows, neighbour[:, 1:].ravel())), shape=(len(nodes),) * 2
+    ).tocsr()
+    graph = _joined(graph, nodes)
+    origin = int(np.argmax(nodes[:, 2])) if start is None else int(tree.query(start)[1])
+    along = csgraph.dijkstra(graph, directed=False, indices=origin)
+    reached = np.isfinite(along)
+    nodes, along = nodes[reached], along[reached]
+    bins = np.floor(along / step).astype(np.int64)
+    counts = np.bincount(bins)
+    filled = counts > 0
+    line = np.stack([np.bincount(bins, weights=nodes[:, c])[filled] for c in range(3)], axis=1)
+    line /= counts[filled][:, None]
+    lengths = np.bincount(bins, weights=along)[filled] / counts[filled]
+    return line, lengths
+
+
+def _joined(graph, nodes):
+    """The graph with each of its pieces linked to the nearest other piece, so
+    that a sparse or gappy limb is one path (slabs of a single view can miss)."""
+    count, piece = csgraph.connected_components(graph, directed=False)
+    if count == 1:
+        return graph
+    extra = []
+    for p in range(count):
+        inside, outside = np.flatnonzero(piece == p), np.flatnonzero(piece != p)
+        d, j = cKDTree(nodes[outside]).query(nodes[inside])
+        best = int(np.argmin(d))
+        extra.append((inside[best], outside[j[best]], d[best]))
+    rows, cols, weights = (np.array(v) for v in zip(*extra))
+    link = sparse.coo_matrix((weights, (rows, cols)), shape=graph.shape).tocsr()
+    return _joined(graph + link, nodes)
+
+
+def _follow_legs(slabs, stature, cell, midline, all_round):
+    """The two legs' sections from the feet up, the crotch height, and the
+    pieces beside the legs (hands hanging below the crotch) per side."""
+    reach = LEG_STEP * stature
+    sections = {1: [], -1: []}
+    loose = {1: [], -1: []}
+    last = {}
+    crotch = None
+    apart = 0  # slabs where the two legs are separate pieces
+    for i in range(slabs.index(LEG_START * stature), slabs.index(0.62 * stature) + 1):
+        pts = slabs.take(i)
+        if len(pts) < 8:
+            continue
+        z = slabs.height(i)
+        labels = blobs(pts[:, :2], cell)
+        pieces = [pts[labels == j] for j in range(labels.max() + 1)]
+        pieces = [p for p in pieces if len(p) >= 5]
+        if not last:
+            pieces.sort(key=len, reverse=True)
+            if len(pieces) >= 2 and np.sign(pieces[0][:, 0].mean() - midline) != np.sign(
+                pieces[1][:, 0].mean() - midline
+            ):
+                legs = {int(np.sign(p[:, 0].mean() - midline)): p for p in pieces[:2]}
+            elif pieces:
+                legs = {
+                    side: pieces[0][side * (pieces[0][:, 0] - midline) >= 0] for side in (1, -1)
+                }
+            else:
+                continue
+            if min(len(leg) for leg in legs.values()) < 5:
+                continue  # one piece, all on one side: not yet two feet
+            for side, leg in legs.items():
+                sections[side].append(_section(leg, z))
+                last[side] = sections[side][-1]
+            continue
+        nearest = {}
+        for side in (1, -1):
+            centre = last[side][1:3]
+            gaps = [np.min(np.hypot(*(p[:, :2] - centre).T)) for p in pieces]
+            j = int(np.argmin(gaps)) if gaps else -1
+            nearest[side] = j if j >= 0 and gaps[j] < reach else -1
+        if nearest[1] == nearest[-1] and nearest[1] >= 0:
+            if z >= MIN_CROTCH * stature:
+                crotch = z
+                break
+            # knees or thighs touching: split between the two legs' centres
+            both = pieces[nearest[1]]
+            cut = (last[1][1] + last[-1][1]) / 2
+            legs = {side: both[side * (both[:, 0] - cut) >= 0] for side in (1, -1)}
+        else:
+            legs = {side: pieces[j] for side, j in nearest.items() if j >= 0}
+            apart += len(legs) == 2
+        for side, leg in legs.items():
+            leg, hand = _trim_attached(leg, last[side], side, all_round, cell)
+            loose[side].append(hand)
+            if len(leg) >= 5:
+                sections[side].append(_section(leg, z))
+                last[side] = sections[side][-1]
+        used = set(nearest.values())
+        for j, piece in enumerate(pieces):
+            side = 1 if piece[:, 0].mean() >= midline else -1
+            # a hand hangs beside its thigh; pieces between the legs are not arms
+            if j not in used and side * (piece[:, 0].mean() - last[side][1]) > last[side][3]:
+                loose[side].append(piece)
+    if apart < MIN_APART or len(sections[1]) < 5 or len(sections[-1]) < 5:
+        raise NotAHumanScanError(
+            "expected two legs standing on the floor, found "
+            + (
+                f"them apart in only {apart} slabs"
+                if apart < MIN_APART
+                else f"{sum(len(s) >= 5 for s in sections.values())} that could be followed up"
+            )
+        )
+    if crotch is None:
+        crotch = min(last[1][0], last[-1][0])
+    legs = {side: np.array(rows) for side, rows in sections.items()}
+    loose = {s: np.concatenate(p) if p else np.zeros((0, 3)) for s, p in loose.items()}
+    return legs, crotch, loose
+
+
+def _section(points, z):
+    centre, radius = circle_centre(points[:, :2])
+    return np.array([z, centre[0], centre[1], radius])
+
+
+def _trim_attached(leg, last, side, all_round, cell):
+    """A leg's slab, and what lies against its outer side (a hand)."""
+    half = max(last[3], 20.0)
+    if np.ptp(leg[:, 0]) <= 2 * half + 40.0:
+        return leg, leg[:0]
+    cut = crease(leg[:, :2], last[1], side, all_round=all_round, **_crease_scale(cell))
+    if cut is None:
+        cut = last[1] + side * (half + 15.0)
+    outside = side * (leg[:, 0] - cut) >= 0
+    return leg[~outside], leg[outside]
+
+
+def _crease_scale(cell):
+    """Profile bins and the set-back a crease needs, for a scan's grid cell:
+    a sparse scan's profiles are ragged by about its point spacing."""
+    return {"bin_width": max(10.0, 0.6 * cell), "depth": max(8.0, 0.8 * cell)}
+
+
+def _split_trunk(pts, cell, midline, all_round, reach, stature):
+    """One slab above the crotch: the trunk's points, and per side what is beside it."""
+    labels = blobs(pts[:, :2], cell)
+    pieces = range(labels.max() + 1)
+    # the trunk: every piece reaching over the midline (an all-round scan's
+    # ring breaks under the arms into a front and a back arc), else the largest
+    over = [
+        j for j in pieces
+        if pts[labels == j, 0].min() <= midline <= pts[labels == j, 0].max()
+        or abs(pts[labels == j, 0].mean() - midline) < reach
+    ]  # fmt: skip
+    trunk = np.isin(labels, over) if over else labels == np.argmax(np.bincount(labels))
+    body = pts[trunk]
+    others = pts[~trunk]
+    limb = (40.0, MAX_LIMB_WIDTH * stature)
+    fine = _crease_scale(cell)
+    beside = {}
+    for side in (1, -1):
+        mine = others[side * (others[:, 0] - midline) >= 0] if len(others) else others
+        cut = crease(body[:, :2], midline, side, all_round=all_round, limb=limb, **fine)
+        if cut is not None:
+            attached = side * (body[:, 0] - cut) > 0
+            mine = np.concatenate([mine, body[attached]])
+            body = body[~attached]
+        beside[side] = mine
+    return body, beside
+
+
+def _neck(widths, stature):
+    """Height of the narrowest trunk slab in :data:`NECK_BAND` (smoothed over 3 slabs)."""
+    z, w = widths[:, 0], widths[:, 1]
+    band = (z >= NECK_BAND[0] * stature) & (z <= NECK_BAND[1] * stature) & np.isfinite(w)
+    if band.sum() < 3:
+        return 0.87 * stature
+    zb, wb = z[band], w[band]
+    smooth = np.convolve(wb, np.ones(3) / 3, mode="same")
+    smooth[0], smooth[-1] = wb[0], wb[-1]
+    return float(zb[int(np.argmin(smooth))])

@@ -1,0 +1,199 @@
+"""Horizontal cross-sections of a standing body's 3-D points.
+
+The 3-D method works on the prepared scan itself (mm, CAESAR frame, floor at
+z = 0), cut into horizontal slabs: in a slab every limb is a closed curve
+(all-round scanners) or an arc (a single view) of points. Plain functions:
+
+* :func:`cut_slabs` sorts the points into slabs once;
+* :func:`blobs` splits one slab's points into the pieces that do not touch
+  in 3-D (a forearm in front of the hip is its own piece, though it overlaps
+  the hip in the coronal projection);
+* :func:`crease` finds where a limb pressed against the body meets it: the
+  surface turns back towards the scanner there (front and back profiles);
+* :func:`circle_centre` is the centre of a section's points, which, unlike
+  their mean, is right when only the front half of a limb was seen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy import ndimage
+
+
+@dataclasses.dataclass(frozen=True)
+class Slabs:
+    """The points of a body, sorted into horizontal slabs.
+
+    Attributes
+    ----------
+    points : (n, 3) float
+        The body, mm, CAESAR frame (z up, x the subject's left, y its back).
+    spacing : float
+        Slab thickness, mm.
+    order : (n,) int
+        Point indices sorted by slab.
+    starts : (k + 1,) int
+        Slab ``i`` holds ``points[order[starts[i]:starts[i + 1]]]``.
+    """
+
+    points: np.ndarray
+    spacing: float
+    order: np.ndarray
+    starts: np.ndarray
+
+    @property
+    def count(self):
+        """int : number of slabs."""
+        return len(self.starts) - 1
+
+    def height(self, i):
+        """float : the middle height of slab ``i``, mm."""
+        return (i + 0.5) * self.spacing
+
+    def index(self, z):
+        """int : the slab holding height ``z`` (clipped to the slabs)."""
+        return int(np.clip(np.floor(z / self.spacing), 0, self.count - 1))
+
+    def take(self, i):
+        """(m, 3) float : the points of slab ``i``."""
+        return self.points[self.order[self.starts[i] : self.starts[i + 1]]]
+
+    def between(self, low, high):
+        """(m, 3) float : the points with ``low <= z < high``."""
+        z = self.points[:, 2]
+        return self.points[(z >= low) & (z < high)]
+
+
+def cut_slabs(points, spacing):
+    """Sort ``points`` (mm, floor at 0) into horizontal slabs ``spacing`` mm thick."""
+    points = np.asarray(points, dtype=np.float64)
+    slab = np.floor(np.maximum(points[:, 2], 0.0) / spacing).astype(np.int64)
+    order = np.argsort(slab, kind="stable")
+    starts = np.searchsorted(slab[order], np.arange(int(slab.max(initial=0)) + 2))
+    return Slabs(points, float(spacing), order, starts)
+
+
+def blobs(xy, cell):
+    """Label the pieces of one slab's points that do not touch.
+
+    Parameters
+    ----------
+    xy : (m, 2) float
+        The slab's points, horizontal coordinates, mm.
+    cell : float
+        Grid cell, mm (about twice the point spacing, so that a sparse scan's
+        ring stays whole); points in cells that touch (8-neighbours) are one
+        piece.
+
+    Returns
+    -------
+    (m,) int
+        Piece of every point, 0 .. p - 1, the pieces in no particular order.
+    """
+    if len(xy) == 0:
+        return np.zeros(0, dtype=np.int64)
+    low = xy.min(axis=0)
+    ij = np.floor((xy - low) / cell).astype(np.int64) + 1
+    grid = np.zeros(tuple(ij.max(axis=0) + 2), dtype=bool)
+    grid[ij[:, 0], ij[:, 1]] = True
+    labels, _ = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+    return labels[ij[:, 0], ij[:, 1]] - 1
+
+
+def crease(
+    xy, centre_x, side, *, all_round=True, bin_width=10.0, depth=8.0, limb=(40.0, 160.0)
+):  # fmt: skip
+    """Where a limb pressed against the body's side meets it, in one slab.
+
+    Across a convex trunk the front surface recedes towards the sides and
+    the back advances; a limb lying against the side is round too, so where
+    the two meet the front is set back (and the back set in) from both: the
+    crease is the bin of the outer ``limb`` widths whose front (or back) is
+    furthest set back from both sides' nearest ``limb[0]`` mm. The chest's
+    own dips (between the breasts, the sternum) lie further in.
+
+    Parameters
+    ----------
+    xy : (m, 2) float
+        The slab's points (x lateral, y towards the back), mm.
+    centre_x : float
+        Lateral position inside the body part the limb is pressed against.
+    side : {+1, -1}
+        Which way outwards is (+1: towards +x).
+    all_round : bool
+        Whether the back was scanned too; a single view sees only the front,
+        whose furthest points are not the back.
+    bin_width : float
+        Lateral bins of the profiles, mm.
+    depth : float
+        How far the surface must be set back to count, mm.
+    limb : (float, float)
+        The width a limb beyond the crease may have, mm.
+
+    Returns
+    -------
+    float or None
+        The crease's lateral position, or None when there is none.
+    """
+    outward = side * (xy[:, 0] - centre_x)
+    keep = outward >= 0
+    if keep.sum() < 10:
+        return None
+    bins = np.floor(outward[keep] / bin_width).astype(np.int64)
+    y = xy[keep, 1]
+    n = int(bins.max()) + 1
+    front = np.full(n, np.inf)
+    back = np.full(n, -np.inf)
+    np.minimum.at(front, bins, y)
+    np.maximum.at(back, bins, y)
+    idx = np.flatnonzero(np.isfinite(front))
+    if len(idx) < 4:
+        return None
+    front, back = front[idx], back[idx]
+    reach = max(1, int(np.ceil(limb[0] / bin_width)))
+    best, where = depth, None
+    for k in range(1, len(idx) - 1):
+        if not limb[0] <= (idx[-1] - idx[k]) * bin_width <= limb[1]:
+            continue
+        inside = (idx < idx[k]) & (idx >= idx[k] - reach)
+        ahead = (idx > idx[k]) & (idx <= idx[k] + reach)
+        if not inside.any() or not ahead.any():
+            continue
+        set_back = min(front[k] - front[ahead].min(), front[k] - front[inside].min())
+        if all_round:
+            set_in = min(back[ahead].max() - back[k], back[inside].max() - back[k])
+            set_back = max(set_back, set_in)
+        if set_back >= best:
+            best, where = set_back, float(centre_x + side * (idx[k] + 0.5) * bin_width)
+    return where
+
+
+def circle_centre(xy):
+    """Centre and radius of the circle through a section's points (least squares).
+
+    The algebraic fit (Kåsa) needs no start and finds the centre of an arc as
+    well as of a whole ring, so a limb seen from one side only is centred
+    right; a section too flat to fit (fewer than 5 points, or nearly on a
+    line) falls back to the points' mean and half their spread.
+
+    Returns
+    -------
+    (2,) float, float
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    mean = xy.mean(axis=0) if len(xy) else np.full(2, np.nan)
+    fallback = mean, float(np.ptp(xy, axis=0).max() / 2) if len(xy) else np.nan
+    if len(xy) < 5:
+        return fallback
+    d = xy - mean
+    a = np.column_stack([d, np.ones(len(d))])
+    b = (d**2).sum(axis=1)
+    solution, *_ = np.linalg.lstsq(a, b, rcond=None)
+    centre = solution[:2] / 2
+    radius2 = solution[2] + centre @ centre
+    spread = float(np.ptp(d, axis=0).max())
+    if radius2 <= 0 or np.sqrt(radius2) > 2 * spread:
+        return fallback
+    return mean + centre, float(np.sqrt(radius2))

@@ -1,0 +1,267 @@
+"""The 3-D method (geomark.solid, method="geomark"): sections, parts, joints."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from generic import SAMPLES
+
+from geomark.errors import NotAHumanScanError
+from geomark.estimate import DEFAULT_METHOD, METHODS, Geomark, estimate_markers
+from geomark.evaluate import marker_errors
+from geomark.io import Scan, read_landmarks, read_scan
+from geomark.markers import FLAG_INFERRED, MARKER_NAMES
+from geomark.pipeline import SolidStages
+from geomark.preprocess import prepare_scan
+from geomark.solid import centre_line, find_parts, joint_markers
+from geomark.solid.parts import seen_all_round
+from geomark.solid.sections import blobs, circle_centre, crease, cut_slabs
+from geomark.synth.procedural import make_body
+from geomark.truth import truth_markers
+
+
+def ring(centre, radius, n=120, *, start=0.0, stop=2 * np.pi):
+    angle = np.linspace(start, stop, n, endpoint=False)
+    return np.column_stack([centre[0] + radius * np.cos(angle), centre[1] + radius * np.sin(angle)])
+
+
+@pytest.fixture(scope="module")
+def sample():
+    scan = read_scan(SAMPLES / "subject_000.ply")
+    truth = truth_markers(read_landmarks(SAMPLES / "subject_000.lnd"))
+    return scan, truth
+
+
+@pytest.fixture(scope="module")
+def sample_parts(sample):
+    prepared = prepare_scan(sample[0], rng=0)
+    return prepared, find_parts(prepared.points, prepared.stature)
+
+
+# --- sections -------------------------------------------------------------
+
+
+def test_circle_centre_of_a_whole_ring_and_of_its_front_half():
+    whole = ring((30.0, -12.0), 45.0)
+    front = ring((30.0, -12.0), 45.0, start=np.pi, stop=2 * np.pi)  # y below the centre only
+    for xy in (whole, front):
+        centre, radius = circle_centre(xy)
+        np.testing.assert_allclose(centre, [30.0, -12.0], atol=1e-6)
+        assert radius == pytest.approx(45.0)
+    # the mean of the front half lies 2r/pi in front of the centre: what a fit avoids
+    assert front.mean(axis=0)[1] == pytest.approx(-12.0 - 2 * 45.0 / np.pi, abs=0.5)
+
+
+def test_circle_centre_falls_back_to_the_mean_of_too_few_or_collinear_points():
+    few = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
+    np.testing.assert_allclose(circle_centre(few)[0], few.mean(axis=0))
+    line = np.column_stack([np.linspace(0, 100, 20), np.zeros(20)])
+    np.testing.assert_allclose(circle_centre(line)[0], [50.0, 0.0])
+
+
+def test_blobs_split_what_does_not_touch():
+    left, right = ring((-150.0, 0.0), 50.0), ring((150.0, 0.0), 50.0)
+    labels = blobs(np.concatenate([left, right]), cell=10.0)
+    assert len(set(labels[:120])) == 1 and len(set(labels[120:])) == 1
+    assert labels[0] != labels[-1]
+    touching = blobs(np.concatenate([ring((-48.0, 0.0), 50.0), ring((48.0, 0.0), 50.0)]), 10.0)
+    assert len(set(touching)) == 1
+
+
+def test_crease_finds_an_arm_pressed_against_the_trunk():
+    # a trunk (ellipse 150 x 100 mm half axes) and an arm (r = 45) against its left side
+    angle = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    trunk = np.column_stack([150 * np.cos(angle), 100 * np.sin(angle)])
+    arm = ring((190.0, 0.0), 45.0, n=150)
+    arm = arm[arm[:, 0] > 150.0]  # the part of the arm outside the trunk
+    trunk = trunk[~((trunk[:, 0] > 140.0) & (np.abs(trunk[:, 1]) < 30.0))]  # hidden in the contact
+    both = np.concatenate([trunk, arm])
+    cut = crease(both, 0.0, +1)
+    assert cut is not None and 135.0 <= cut <= 170.0
+    assert crease(trunk, 0.0, +1) is None  # a bare convex trunk has none
+    assert crease(both, 0.0, -1) is None  # nor its right side
+    # a single view sees only the front (y < 0): the front alone shows the crease
+    assert crease(both[both[:, 1] < 0], 0.0, +1, all_round=False) is not None
+
+
+def test_crease_ignores_the_dip_between_the_breasts():
+    angle = np.linspace(0, 2 * np.pi, 600, endpoint=False)
+    trunk = np.column_stack([150 * np.cos(angle), 100 * np.sin(angle)])
+    breasts = np.concatenate([ring((-60.0, -95.0), 40.0), ring((60.0, -95.0), 40.0)])
+    breasts = breasts[breasts[:, 1] < -95.0]
+    assert crease(np.concatenate([trunk, breasts]), 0.0, +1) is None
+
+
+def test_slabs_hold_every_point_once():
+    rng = np.random.default_rng(0)
+    points = rng.uniform([-100, -100, 0], [100, 100, 1000], (5000, 3))
+    slabs = cut_slabs(points, 25.0)
+    taken = np.concatenate([slabs.take(i) for i in range(slabs.count)])
+    assert len(taken) == len(points)
+    assert np.all(np.floor(slabs.take(7)[:, 2] / 25.0) == 7)
+    assert len(slabs.between(100.0, 200.0)) == np.sum((points[:, 2] >= 100) & (points[:, 2] < 200))
+
+
+def test_centre_line_follows_a_bent_tube_round_its_bend():
+    rng = np.random.default_rng(1)
+    # an L: 300 mm down the z axis, then 250 mm along +x; 40 mm radius
+    t = rng.uniform(0, 1, 6000)
+    angle = rng.uniform(0, 2 * np.pi, 6000)
+    down = t < 300 / 550
+    s = t * 550
+    axis = np.where(down[:, None], np.column_stack([0 * s, 0 * s, 300 - s]),
+                    np.column_stack([s - 300, 0 * s, 0 * s]))  # fmt: skip
+    ring_down = np.column_stack([40 * np.cos(angle), 40 * np.sin(angle), 0 * angle])
+    ring_along = np.column_stack([0 * angle, 40 * np.cos(angle), 40 * np.sin(angle)])
+    cloud = axis + np.where(down[:, None], ring_down, ring_along)
+    line, along = centre_line(cloud)
+    assert line[0, 2] > 250 and along[-1] > 450
+    # away from its ends (the path from a rim point across the tube's open
+    # end, about one radius), the line keeps to the L's axis
+    corner = np.zeros(3)
+    to_axis = np.minimum(
+        _to_segment(line, np.array([0.0, 0.0, 300.0]), corner),
+        _to_segment(line, corner, np.array([250.0, 0.0, 0.0])),
+    )
+    assert np.all(to_axis[5:-5] < 20.0), to_axis.round(0)
+    assert line[-1, 0] > 200  # it reaches the end of the L's second arm
+
+
+def _to_segment(points, a, b):
+    t = np.clip((points - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * (b - a)), axis=1)
+
+
+# --- parts ----------------------------------------------------------------
+
+
+def test_parts_of_a_sample_scan(sample_parts):
+    prepared, parts = sample_parts
+    h = prepared.stature
+    assert parts.all_round
+    assert 0.42 * h < parts.crotch < 0.53 * h
+    assert 0.80 * h < parts.neck < 0.93 * h
+    for side in (1, -1):
+        leg = parts.legs[side]
+        assert np.all(side * (leg[:, 1] - parts.midline) > 0)  # each leg on its own side
+        arm = parts.arms[side]
+        assert len(arm) > 1000 and np.all(side * (arm[:, 0] - parts.midline) > 0)
+    assert parts.head[:, 2].min() >= parts.neck and parts.torso[:, 2].max() < parts.neck
+
+
+def test_a_single_view_is_told_from_an_all_round_scan(sample_parts):
+    prepared, parts = sample_parts
+    points = prepared.points
+    band = points[
+        (points[:, 2] > 0.55 * prepared.stature) & (points[:, 2] < 0.75 * prepared.stature)
+    ]
+    assert seen_all_round(band, parts.midline, prepared.stature)
+    front = band[band[:, 1] < np.median(band[:, 1])]
+    assert not seen_all_round(front, parts.midline, prepared.stature)
+
+
+def test_no_legs_is_not_a_person():
+    rng = np.random.default_rng(0)
+    angle = rng.uniform(0, 2 * np.pi, 20_000)
+    pole = np.column_stack([100 * np.cos(angle), 100 * np.sin(angle), rng.uniform(0, 1700, 20_000)])
+    with pytest.raises(NotAHumanScanError, match="two legs"):
+        find_parts(pole, 1700.0)
+
+
+# --- the method -----------------------------------------------------------
+
+
+def test_geomark_is_the_default_and_registered():
+    assert DEFAULT_METHOD == "geomark"
+    assert METHODS["geomark"].estimator is Geomark
+
+
+def test_a_sample_scan_against_its_landmark_truth(sample):
+    scan, truth = sample
+    markers, stages = estimate_markers(scan, rng=0, return_stages=True)
+    assert isinstance(stages, SolidStages) and markers.method == "geomark"
+    errors = dict(zip(MARKER_NAMES, marker_errors(markers, truth)))
+    assert all(e < 40.0 for e in errors.values()), errors
+    assert np.mean(list(errors.values())) < 25.0
+    assert not any(markers.flags.values())
+    assert set(stages.seconds) == {"preprocess", "parts", "joints", "check"}
+
+
+def test_the_same_seed_gives_the_same_markers(sample):
+    scan, _ = sample
+    a = estimate_markers(scan, rng=3).to_array()
+    b = estimate_markers(scan, rng=3).to_array()
+    np.testing.assert_array_equal(a, b)
+
+
+def test_markers_come_back_in_the_input_frame_and_units(sample):
+    scan, truth = sample
+    turn = np.deg2rad(70.0)
+    rotation = np.array(
+        [[np.cos(turn), -np.sin(turn), 0], [np.sin(turn), np.cos(turn), 0], [0, 0, 1]]
+    )
+    moved = Scan(scan.points @ rotation.T / 1000.0, name="turned")
+    markers = estimate_markers(moved, rng=0)
+    assert markers.units == "m"
+    back = markers.to_array() * 1000.0 @ rotation  # undo the turn and the units
+    errors = np.linalg.norm(back - truth.to_array(), axis=1)
+    assert np.all(errors < 45.0), dict(zip(MARKER_NAMES, errors.round(1)))
+
+
+def test_a_single_front_view_still_gives_every_marker(sample):
+    scan, truth = sample
+    points = scan.points
+    # what a camera in front sees: per 8 mm cell of the coronal plane, the front-most point
+    cells = np.floor(points[:, [0, 2]] / 8.0).astype(np.int64)
+    order = np.lexsort((points[:, 1], cells[:, 1], cells[:, 0]))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = np.any(np.diff(cells[order], axis=0) != 0, axis=1)
+    front = points[order[first]]
+    markers = estimate_markers(front, rng=0)
+    errors = marker_errors(markers, truth)
+    assert np.all(np.isfinite(errors))
+    assert errors.mean() < 35.0, dict(zip(MARKER_NAMES, errors.round(1)))
+
+
+def test_an_arm_too_short_to_follow_is_inferred_straight_below_the_shoulder(sample_parts):
+    prepared, parts = sample_parts
+    stump = parts.arms[1][parts.arms[1][:, 2] > 0.72 * prepared.stature]  # the upper arm's top
+    short = dataclasses.replace(parts, arms={1: stump, -1: parts.arms[-1]})
+    markers, flags = joint_markers(short, prepared.points)
+    for joint in ("elbow", "wrist"):
+        assert FLAG_INFERRED in flags[f"left_{joint}"]
+        assert FLAG_INFERRED not in flags[f"right_{joint}"]
+    shoulder, elbow, wrist = (
+        markers[MARKER_NAMES.index(f"left_{j}")] for j in ("shoulder", "elbow", "wrist")
+    )
+    assert shoulder[2] > elbow[2] > wrist[2]
+    np.testing.assert_allclose(elbow[:2], shoulder[:2], atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def plain_error():
+    body = make_body(30_000, rng=3)
+    return marker_errors(estimate_markers(body.points, rng=0), body.truth)
+
+
+def test_another_body_model_sparsely_strewn(plain_error):
+    # geomark.synth.procedural: capsules, not anny, 30 000 random surface points;
+    # its limbs have their own proportions, so the bound is looser than on anny
+    assert np.all(plain_error < 80.0), dict(zip(MARKER_NAMES, plain_error.round(1)))
+    assert plain_error.mean() < 40.0
+
+
+@pytest.mark.parametrize(
+    "case",
+    [{"noise": 3.0, "outliers": 0.01}, {"yaw": 40.0}, {"units": "m"}, {"arm_abduction": 35.0}],
+    ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items()),
+)
+def test_robust_to_scan_conditions(case, plain_error):
+    body = make_body(30_000, rng=3, **case)
+    markers = estimate_markers(body.points, rng=0)
+    errors = marker_errors(markers, body.truth)
+    assert markers.units == body.truth.units
+    assert np.all(np.isfinite(markers.to_array()))
+    # the conditions cost little beyond the plain body's own error
+    assert errors.mean() < 1.25 * plain_error.mean() + 5.0, dict(zip(MARKER_NAMES, errors.round(1)))
+    assert np.all(errors < 100.0), dict(zip(MARKER_NAMES, errors.round(1)))

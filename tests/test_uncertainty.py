@@ -1,0 +1,242 @@
+"""Per-marker uncertainty radii: the MarkerSet field, the table, the evidence, the coverage."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from geomark.errors import InputError
+from geomark.markers import MARKER_NAMES, MarkerSet
+from geomark.uncertainty import (
+    LEVELS,
+    coverage,
+    fit_table,
+    load_table,
+    marker_evidence,
+    marker_radii,
+    with_uncertainty,
+)
+
+IDENTITY = {"rotation": np.eye(3).tolist(), "origin": [0.0, 0.0, 0.0], "scale_to_mm": 1.0}
+AT68 = LEVELS.index(0.68)
+
+
+def _table(groups, *, scale="stature", method="demo"):
+    """A table whose every marker has ``groups`` {key: radius at every level}."""
+    entry = {key: {"count": 50, "radius": [r] * len(LEVELS)} for key, r in groups.items()}
+    markers = {name: entry for name in MARKER_NAMES}
+    return {"levels": list(LEVELS), "methods": {method: {"scale": scale, "markers": markers}}}
+
+
+def _estimate(units="mm", stature=1800.0, **kwargs):
+    kwargs = {"method": "demo"} | kwargs
+    frame = IDENTITY | {"stature": stature} | kwargs.pop("frame", {})
+    return MarkerSet.from_array(np.zeros((13, 3)), units=units, frame=frame, **kwargs)
+
+
+def test_marker_json_round_trip_keeps_the_uncertainty_and_reads_json_without_it():
+    ms = _estimate(uncertainty={"head": 12.5, "left_knee": 0})
+    data = json.loads(ms.to_json())
+    assert data["uncertainty"] == {"head": 12.5, "left_knee": 0.0}
+    back = MarkerSet.from_json(ms.to_json())
+    assert back.uncertainty == {"head": 12.5, "left_knee": 0.0}
+    # marker JSON written before the field existed, or with null, has none
+    del data["uncertainty"]
+    assert MarkerSet.from_dict(data).uncertainty == {}
+    assert "uncertainty" not in MarkerSet.from_dict(data).to_dict()
+    assert MarkerSet.from_dict(data | {"uncertainty": None}).uncertainty == {}
+
+
+@pytest.mark.parametrize(
+    "uncertainty, message",
+    [
+        ([1.0], "expected uncertainty as a mapping of marker name to a radius"),
+        ({"nose": 1.0}, "expected uncertainty of marker names"),
+        ({"head": -1.0}, "uncertainty of 'head' as a finite radius >= 0, got -1.0"),
+        ({"head": float("nan")}, "uncertainty of 'head' as a finite radius >= 0, got nan"),
+        ({"head": float("inf")}, "uncertainty of 'head' as a finite radius >= 0"),
+        ({"head": True}, "uncertainty of 'head' as a finite radius >= 0, got True"),
+        ({"head": "5"}, "uncertainty of 'head' as a finite radius >= 0, got '5'"),
+    ],
+)
+def test_bad_uncertainty_is_a_one_line_input_error(uncertainty, message):
+    with pytest.raises(InputError, match=message) as caught:
+        MarkerSet.from_array(np.zeros((13, 3)), uncertainty=uncertainty)
+    assert "\n" not in str(caught.value)
+    data = MarkerSet.from_array(np.zeros((13, 3))).to_dict() | {"uncertainty": uncertainty}
+    with pytest.raises(InputError, match=message):
+        MarkerSet.from_dict(data)
+
+
+def test_radii_are_shares_of_stature_in_the_markers_units():
+    table = _table({"all": 0.02})
+    in_mm = with_uncertainty(_estimate(), table=table)
+    in_m = with_uncertainty(_estimate(units="m", stature=1.8), table=table)
+    assert in_mm.uncertainty == pytest.approx({name: 36.0 for name in MARKER_NAMES})
+    assert in_m.uncertainty == pytest.approx({name: 0.036 for name in MARKER_NAMES})
+    # a taller body gets a larger radius
+    assert with_uncertainty(_estimate(stature=1500.0), table=table).uncertainty["head"] == (
+        pytest.approx(30.0)
+    )
+    # a table fitted in mm gives mm radii converted to the markers' units
+    in_m = with_uncertainty(
+        _estimate(units="m", stature=1.8), table=_table({"all": 40.0}, scale="mm")
+    )
+    assert in_m.uncertainty["head"] == pytest.approx(0.04)
+
+
+def test_with_uncertainty_reads_a_given_table_and_file(tmp_path):
+    path = tmp_path / "table.json"
+    path.write_text(json.dumps(_table({"all": 0.01})))
+    assert with_uncertainty(_estimate(), table=path).uncertainty["head"] == pytest.approx(18.0)
+    assert with_uncertainty(_estimate(), table=str(path)).uncertainty["head"] == pytest.approx(18.0)
+    # the copy has the radii; the markers given are left as they were
+    ms = _estimate()
+    assert with_uncertainty(ms, table=path).uncertainty and ms.uncertainty == {}
+    with pytest.raises(InputError, match="expected an uncertainty table"):
+        with_uncertainty(ms, table=tmp_path / "missing.json")
+    with pytest.raises(InputError, match="with levels and methods"):
+        with_uncertainty(ms, table={"methods": {}})
+    with pytest.raises(InputError, match="entry of 'demo' with markers and a scale"):
+        with_uncertainty(ms, table={"levels": [0.68], "methods": {"demo": {"scale": "cm"}}})
+    with pytest.raises(InputError, match="expected level one of"):
+        marker_radii(ms, table=path, level=0.5001)
+
+
+def test_flagged_markers_get_the_flagged_radius():
+    table = _table({"all": 0.03, "unflagged": 0.01, "flagged": 0.1})
+    ms = _estimate(flags={"left_knee": ["inferred"], "head": ["implausible:height"]})
+    radii = with_uncertainty(ms, table=table).uncertainty
+    assert radii["left_knee"] == pytest.approx(180.0) and radii["head"] == pytest.approx(180.0)
+    assert radii["right_knee"] == pytest.approx(18.0)
+    # without the flags term every marker takes its joint's overall radius
+    assert marker_radii(ms, table=table, terms=())["left_knee"] == pytest.approx(54.0)
+
+
+def test_a_method_without_calibration_a_missing_marker_or_stature_get_no_radius():
+    table = _table({"all": 0.01})
+    assert with_uncertainty(_estimate(method="skeleton"), table=table).uncertainty == {}
+    assert with_uncertainty(_estimate(), method="maier2011", table=table).uncertainty == {}
+    assert with_uncertainty(_estimate(frame={"stature": None}), table=table).uncertainty == {}
+    array = np.zeros((13, 3))
+    array[MARKER_NAMES.index("left_wrist")] = np.nan
+    ms = MarkerSet.from_array(array, method="demo", frame={"stature": 1800.0})
+    radii = with_uncertainty(ms, table=table).uncertainty
+    assert "left_wrist" not in radii and len(radii) == 12
+
+
+def test_shipped_table_calibrates_both_methods_and_not_others():
+    table = load_table()
+    assert {"skeleton", "maier2011"} <= set(table["methods"])
+    head = table["methods"]["skeleton"]["markers"]["head"]["all"]["radius"]
+    assert head == sorted(head) and 0 < head[AT68] < 0.2  # shares of stature, rising with q
+    assert with_uncertainty(_estimate(method="not-a-method")).uncertainty == {}
+
+
+def _gaussian_samples(rng, n, sigma, stature, flagged=0):
+    """Estimates whose errors are isotropic Gaussian of per-axis ``sigma`` (mm) about zero
+    truth; the left knee of the first ``flagged`` of them is flagged."""
+    truth = MarkerSet.from_array(np.zeros((13, 3)))
+    out = []
+    for i in range(n):
+        flags = {"left_knee": ["inferred"]} if i < flagged else {}
+        est = MarkerSet.from_array(
+            rng.normal(0.0, sigma, (13, 3)), frame={"stature": stature}, flags=flags
+        )
+        out.append((est, truth, marker_evidence(est)))
+    return out
+
+
+def test_fitted_radius_and_coverage_of_gaussian_errors_have_the_known_answer():
+    rng = np.random.default_rng(7)
+    sigma, stature = 10.0, 2000.0
+    table = fit_table({"demo": _gaussian_samples(rng, 400, sigma, stature)})
+    true_r68 = sigma * np.sqrt(chi2.ppf(0.68, 3))  # 18.7 mm
+    # left and right pooled: 800 errors per joint pin the 68 % quantile within a few %
+    fitted = table["methods"]["demo"]["markers"]["left_knee"]["all"]["radius"][AT68]
+    assert fitted * stature == pytest.approx(true_r68, rel=0.05)
+    fresh = _gaussian_samples(rng, 200, sigma, stature)
+    errors = np.array([np.linalg.norm(est.to_array(), axis=1) for est, _, _ in fresh])
+    radii = [
+        [with_uncertainty(est, method="demo", table=table).uncertainty[n] for n in MARKER_NAMES]
+        for est, _, _ in fresh
+    ]
+    assert coverage(errors, radii) == pytest.approx(0.68, abs=0.03)
+    factors = np.array([0.5, 1.0, 2.0])
+    expected = chi2.cdf(factors**2 * chi2.ppf(0.68, 3), 3)  # 0.17, 0.68, 0.9995
+    np.testing.assert_allclose(coverage(errors, true_r68, factors), expected, atol=0.03)
+
+
+def test_a_group_with_too_few_markers_falls_back_to_the_coarser_one():
+    samples = _gaussian_samples(np.random.default_rng(3), 30, 10.0, 1800.0, flagged=4)
+    table = fit_table({"demo": samples}, min_count=10)
+    knee = table["methods"]["demo"]["markers"]["left_knee"]
+    # 60 knees (both sides pooled), 4 flagged: too few for a flagged group
+    assert knee["all"]["count"] == 60 and knee["unflagged"]["count"] == 56
+    assert "flagged" not in knee and knee == table["methods"]["demo"]["markers"]["right_knee"]
+    flagged = with_uncertainty(samples[0][0], table=table, method="demo").uncertainty
+    assert flagged["left_knee"] == pytest.approx(knee["all"]["radius"][AT68] * 1800.0)
+    assert flagged["right_knee"] == pytest.approx(knee["unflagged"]["radius"][AT68] * 1800.0)
+    # fewer markers than min_count in all: no radius at all
+    few = fit_table({"demo": samples[:4]}, min_count=10)
+    assert few["methods"]["demo"]["markers"]["left_knee"] == {}
+    assert with_uncertainty(samples[0][0], table=few, method="demo").uncertainty == {}
+
+
+def _ring(centre, radius, angles, heights):
+    a, z = np.meshgrid(angles, heights)
+    return np.column_stack(
+        [centre[0] + radius * np.cos(a.ravel()), centre[1] + radius * np.sin(a.ravel()), z.ravel()]
+    )
+
+
+def test_enclosure_tells_a_marker_seen_all_round_from_one_seen_from_the_front():
+    ms = _estimate(units="m", stature=1.8, flags={"head": ["inferred"]})
+    heights = np.linspace(-0.01, 0.01, 5)
+    # a limb 50 mm in radius around the markers at the origin, in metres: all round
+    whole = _ring((0.0, 0.0), 0.05, np.linspace(-np.pi, np.pi, 90, endpoint=False), heights)
+    # the same limb seen by one camera in front (-y is the subject's front)
+    front = whole[whole[:, 1] < 0]
+    seen = marker_evidence(ms, whole)
+    assert {seen[name]["enclosure"] for name in MARKER_NAMES} == {"enclosed"}
+    assert seen["head"]["flags"] == "flagged" and seen["left_knee"]["flags"] == "unflagged"
+    one_side = marker_evidence(ms, front)
+    assert {one_side[name]["enclosure"] for name in MARKER_NAMES} == {"open"}
+    table = _table({"all": 0.05, "unflagged/enclosed": 0.01, "unflagged/open": 0.04})
+    assert with_uncertainty(ms, table=table, points=whole).uncertainty["left_knee"] == (
+        pytest.approx(0.018)
+    )
+    assert with_uncertainty(ms, table=table, points=front).uncertainty["left_knee"] == (
+        pytest.approx(0.072)
+    )
+    # no unflagged group: the head (flagged) falls back to the joint's radius
+    assert with_uncertainty(ms, table=table, points=front).uncertainty["head"] == (
+        pytest.approx(0.09)
+    )
+
+
+def test_enclosure_needs_the_markers_frame():
+    ms = MarkerSet.from_array(np.zeros((13, 3)), frame={"stature": 1800.0})
+    with pytest.raises(InputError, match="frame has rotation, origin and scale_to_mm"):
+        marker_evidence(ms, np.zeros((10, 3)))
+    with pytest.raises(InputError, match="scan points as an"):
+        marker_evidence(_estimate(), np.zeros(10))
+
+
+def test_an_estimate_gets_a_radius_for_every_marker_from_the_shipped_table():
+    import geomark as gm
+
+    scan = gm.read_scan("data_samples/subject_001.ply")
+    ms, stages = gm.estimate_markers(scan, method="skeleton", rng=0, return_stages=True)
+    with_points = with_uncertainty(ms, points=scan).uncertainty
+    flags_only = with_uncertainty(ms).uncertainty
+    assert set(with_points) == set(flags_only) == set(MARKER_NAMES)
+    # the prepared scan stands for its body points, taken back to the scan's frame
+    prepared = stages.prepared
+    assert with_uncertainty(ms, points=prepared).uncertainty == (
+        with_uncertainty(ms, points=prepared.frame.to_input(prepared.points)).uncertainty
+    )
+    # mm radii of a body's joints: more than a millimetre, less than a limb
+    assert all(1.0 < r < 500.0 for r in [*with_points.values(), *flags_only.values()])
+    assert with_points != flags_only  # the points sharpen at least one marker's radius
