@@ -139,10 +139,28 @@ def arm_joints(parts, side, points):
     line, along = centre_line(cloud)
     if len(line) < 6 or along[-1] < 0.2 * h:
         return shoulder, None, None
+    if not parts.all_round:
+        # a single view sees the front half of the arm, whose points' mean
+        # lies 2r/pi in front of its axis; the shoulder's top is seen from
+        # the front as well
+        back = np.array([0.0, 2.0 / np.pi * arm_radius(cloud, h), 0.0])
+        line, shoulder = line + back, shoulder + back
     hand_along = along[-1] - HAND * h
     elbow, elbow_along = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
     wrist, _ = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
     return shoulder, elbow, wrist
+
+
+def arm_radius(cloud, h):
+    """An arm's radius: half the narrower quarter of its horizontal sections' widths
+    (a section across an arm held out from the body is longer than the arm is wide)."""
+    slab = np.floor(cloud[:, 2] / (0.01 * h)).astype(np.int64)
+    _, index = np.unique(slab, return_inverse=True)
+    low = np.full(index.max() + 1, np.inf)
+    high = np.full(index.max() + 1, -np.inf)
+    np.minimum.at(low, index, cloud[:, 0])
+    np.maximum.at(high, index, cloud[:, 0])
+    return float(np.quantile(high - low, 0.25) / 2)
 
 
 def shoulder_centre(parts, side, points):
