@@ -737,16 +737,20 @@ def _writing(option, path):
 def _print_table(markers, errors):
     unit = markers.units
     print(f"{markers.scan}: {markers.method}, {markers.seconds:.2f} s, units {unit}")
+    radii = markers.uncertainty
     head = f"{'marker':<15}{'x':>10}{'y':>10}{'z':>10}"
+    head += f"{'r68 ' + unit:>10}" if radii else ""
     print(head + ("  error mm" if errors is not None else "") + "  flags")
     for i, name in enumerate(MARKER_NAMES):
         x, y, z = markers[name]
         row = f"{name:<15}{x:10.1f}{y:10.1f}{z:10.1f}"
+        if radii:
+            row += f"{radii.get(name, float('nan')):10.1f}"
         if errors is not None:
             row += f"{errors[i]:10.1f}"
         print(row + "  " + ",".join(markers.flags[name]))
     if errors is not None:
-        print(f"{'mean':<45}{np.nanmean(errors):10.1f}")
+        print(f"{'mean':<{55 if radii else 45}}{np.nanmean(errors):10.1f}")
 
 
 if __name__ == "__main__":  # pragma: no cover

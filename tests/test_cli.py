@@ -72,6 +72,10 @@ def test_estimate_table_and_same_seed_same_markers(tmp_path):
     assert lines[0].startswith("subject_003.ply: geomark")
     assert [line.split()[0] for line in lines[2:15]] == list(MARKER_NAMES)
     assert lines[15].split()[0] == "mean" and float(lines[15].split()[1]) < 60.0
+    # the calibrated 68 % radius beside each marker, then its error
+    assert lines[1].split()[4:7] == ["r68", "mm", "error"]
+    written = json.loads(run_cli("estimate", scan, check=True).stdout)
+    assert float(lines[2].split()[4]) == pytest.approx(written["uncertainty"]["head"], abs=0.06)
     a = json.loads(run_cli("estimate", scan, "--rng", 5, check=True).stdout)
     b = json.loads(run_cli("estimate", scan, "--rng", 5, check=True).stdout)
     assert a["markers"] == b["markers"]
