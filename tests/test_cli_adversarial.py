@@ -664,14 +664,13 @@ def _python(code, *args, **kwargs):
 
 def test_ctrl_c_in_a_real_process_exits_130_with_one_line(dirs):
     # the command signals itself half-way, where a user's Ctrl-C would land;
-    # the sleep holds it there until the signal is handled (without it the
-    # None returned could reach C code first, which raises before Python
-    # looks at its pending signals: seen once under load)
+    # Python's own Ctrl-C handler is set first, since a process started from
+    # a background job inherits SIGINT ignored and then Python keeps it so
     code = (
-        "import os, signal, sys, time\n"
+        "import os, signal, sys\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "import geomark.truth, geomark.cli\n"
-        "geomark.truth.truth_markers = lambda *a, **k: "
-        "(os.kill(os.getpid(), signal.SIGINT), time.sleep(30))\n"
+        "geomark.truth.truth_markers = lambda *a, **k: os.kill(os.getpid(), signal.SIGINT)\n"
         "sys.exit(geomark.cli.main(['truth', sys.argv[1], '--out', sys.argv[2]]))\n"
     )
     proc = _python(code, _lnd(dirs[0]), dirs[1] / "t.json")
