@@ -29,6 +29,7 @@ import numpy as np
 
 from ..markers import MARKER_NAMES
 from .parts import centre_line
+from .sections import group_range
 
 #: Heights of the ankle and knee joint centres, fractions of stature.
 ANKLE_HEIGHT = 0.041
@@ -156,10 +157,7 @@ def arm_radius(cloud, h):
     (a section across an arm held out from the body is longer than the arm is wide)."""
     slab = np.floor(cloud[:, 2] / (0.01 * h)).astype(np.int64)
     _, index = np.unique(slab, return_inverse=True)
-    low = np.full(index.max() + 1, np.inf)
-    high = np.full(index.max() + 1, -np.inf)
-    np.minimum.at(low, index, cloud[:, 0])
-    np.maximum.at(high, index, cloud[:, 0])
+    low, high = group_range(index, cloud[:, 0])
     return float(np.quantile(high - low, 0.25) / 2)
 
 

@@ -20,7 +20,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from ..errors import NotAHumanScanError
-from .sections import blobs, circle_centre, crease, cut_slabs
+from .sections import blobs, circle_centre, crease, cut_slabs, group_range
 
 #: Slab thickness, as a fraction of stature (about 10 mm).
 SLAB = 0.006
@@ -150,10 +150,7 @@ def seen_all_round(band, midline, stature):
         return True
     slab = np.floor(middle[:, 2] / (SLAB * stature)).astype(np.int64)
     _, first = np.unique(slab, return_inverse=True)
-    low = np.full(first.max() + 1, np.inf)
-    high = np.full(first.max() + 1, -np.inf)
-    np.minimum.at(low, first, middle[:, 1])
-    np.maximum.at(high, first, middle[:, 1])
+    low, high = group_range(first, middle[:, 1])
     return bool(np.median(high - low) > 0.06 * stature)
 
 

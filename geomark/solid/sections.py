@@ -143,11 +143,7 @@ def crease(
         return None
     bins = np.floor(outward[keep] / bin_width).astype(np.int64)
     y = xy[keep, 1]
-    n = int(bins.max()) + 1
-    front = np.full(n, np.inf)
-    back = np.full(n, -np.inf)
-    np.minimum.at(front, bins, y)
-    np.maximum.at(back, bins, y)
+    front, back = group_range(bins, y)
     idx = np.flatnonzero(np.isfinite(front))
     if len(idx) < 4:
         return None
@@ -168,6 +164,17 @@ def crease(
         if set_back >= best:
             best, where = set_back, float(centre_x + side * (idx[k] + 0.5) * bin_width)
     return where
+
+
+def group_range(groups, values):
+    """Per group (keys 0 .. g - 1): the least and the greatest of its ``values``
+    (inf and -inf for a group with none)."""
+    count = int(groups.max()) + 1 if len(groups) else 0
+    low = np.full(count, np.inf)
+    high = np.full(count, -np.inf)
+    np.minimum.at(low, groups, values)
+    np.maximum.at(high, groups, values)
+    return low, high
 
 
 def circle_centre(xy):
