@@ -193,8 +193,9 @@ def summarise(subjects, results, *, cv=10, classifiers=("lda",), rng=0):
         ``spread`` (per marker, mm: the median over subjects of the
         Monte-Carlo RMS spread), ``source`` (how the Monte Carlo differed),
         ``classification`` (per classifier, :func:`geomark.classify.thesis_cases`
-        rows) and ``failed`` (names and reasons); and ``ansur`` (the ANSUR II
-        ceiling of each classifier).
+        rows), ``failed`` (names and reasons) and ``incomplete`` (subjects left
+        out of the classification for a marker not found, and which); and
+        ``ansur`` (the ANSUR II ceiling of each classifier).
     """
     from .classify import ansur_ceiling, thesis_cases
     from .evaluate import evaluate_markers
@@ -238,6 +239,21 @@ def summarise(subjects, results, *, cv=10, classifiers=("lda",), rng=0):
                 "estimates": segment_features(estimates),
                 "means": segment_features(means),
             }
+            # a subject with a marker not found has no segment length there:
+            # classify the complete ones and say which were left out
+            complete = np.all([np.isfinite(f).all(axis=1) for f in features.values()], axis=0)
+            entry["incomplete"] = [
+                [
+                    s.name,
+                    ", ".join(n for n in MARKER_NAMES if "not_found" in e.flags.get(n, ()))
+                    or "a Monte-Carlo run's",
+                ]
+                for (s, _), e, keep in zip(ok, estimates, complete)
+                if not keep
+            ]
+            features = {k: f[complete] for k, f in features.items()}
+            male = male[complete]
+            groups = list(np.array(groups)[complete])
             sites = np.array(groups) if len(set(groups)) > 1 else None
             folds = int(min(cv, male.sum(), (~male).sum()))
             entry["classification"] = {
@@ -505,6 +521,14 @@ def write_report(subjects, results, summary, out_dir):
             )  # fmt: skip
         if entry["failed"]:
             sections.append((f"{method}: scans refused", ["scan", "reason"], entry["failed"]))
+        if entry.get("incomplete"):
+            sections.append(
+                (
+                    f"{method}: left out of the classification (a marker not found)",
+                    ["scan", "markers not found"],
+                    entry["incomplete"],
+                )
+            )
         path = out_dir / "figures" / f"{method}_errors.png"
         viz.plot_error_histograms(entry["error_matrix"], title=f"{method}: error", path=path)
         figures.append((f"{method}: error histograms", path))

@@ -143,6 +143,27 @@ def test_summary_tables(experiment):
     assert summary["ansur"]["lda"]["n"] == 6068
 
 
+def test_a_subject_with_a_marker_not_found_is_left_out_of_the_classification(experiment):
+    import copy
+
+    subjects, results, _, _ = experiment
+    broken = copy.deepcopy(results)
+    record = broken["maier2011"][4]
+    hip = MARKER_NAMES.index("left_hip")
+    record["markers"] = np.array(record["markers"], dtype=float)
+    record["markers"][hip] = np.nan
+    record["runs"] = np.array(record["runs"], dtype=float)
+    record["runs"][:, hip] = np.nan
+    record["flags"] = {**record["flags"], "left_hip": ["not_found"]}
+    entry = summarise(subjects, broken, cv=6)["methods"]["maier2011"]
+    assert entry["incomplete"] == [["s04", "left_hip"]]
+    whole = summarise(subjects, results, cv=6)["methods"]["maier2011"]
+    assert whole["incomplete"] == []
+    n = {r["case"]: r["n"] for r in entry["classification"]["lda"] if r["site"] == "all"}
+    n_whole = {r["case"]: r["n"] for r in whole["classification"]["lda"] if r["site"] == "all"}
+    assert n["II"] == n_whole["II"] - 1
+
+
 def test_subject_seeds_are_stable_across_processes():
     import subprocess
     import sys

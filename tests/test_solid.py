@@ -160,6 +160,47 @@ def test_a_single_view_is_told_from_an_all_round_scan(sample_parts):
     assert not seen_all_round(front, parts.midline, prepared.stature)
 
 
+def _tube(centre, axes, z0, z1, spacing=4.0):
+    """Points on an upright elliptic tube, about ``spacing`` mm apart."""
+    n = int(2 * np.pi * max(axes) / spacing)
+    angle = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    rows = [
+        np.column_stack([centre[0] + axes[0] * np.cos(angle), centre[1] + axes[1] * np.sin(angle),
+                         np.full(n, z)])
+        for z in np.arange(z0, z1, spacing)
+    ]  # fmt: skip
+    return np.concatenate(rows)
+
+
+def test_thick_thighs_are_followed_up_to_where_they_meet():
+    # thighs of 125 mm radius (wider than the step the legs may jump per
+    # slab) meeting in a wide pelvis at 800 mm: the crotch is found there,
+    # not at the top of the search
+    h = 1700.0
+    legs = [_tube((side * 140.0, 0.0), (125.0, 125.0), 0.0, 800.0) for side in (1, -1)]
+    pelvis = _tube((0.0, 0.0), (270.0, 150.0), 800.0, 1150.0)
+    parts = find_parts(np.concatenate(legs + [pelvis]), h)
+    assert 790.0 < parts.crotch < 830.0
+    for side in (1, -1):
+        np.testing.assert_allclose(parts.legs[side][:, 1], side * 140.0, atol=5.0)
+
+
+def test_a_hip_below_the_trunk_is_placed_from_the_thighs(sample_parts):
+    prepared, parts = sample_parts
+    h = prepared.stature
+    # no trunk points within 0.1 of stature above the crotch: the hip joint
+    # heights fall where only the two thighs are
+    high = dataclasses.replace(parts, torso=parts.torso[parts.torso[:, 2] > parts.crotch + 0.1 * h])
+    markers, flags = joint_markers(high, prepared.points)
+    for side, name in ((1, "left"), (-1, "right")):
+        hip = markers[MARKER_NAMES.index(f"{name}_hip")]
+        assert "not_found" not in flags[f"{name}_hip"]
+        leg = parts.legs[side][-1]
+        # between the midline and the thigh's outer side, inside its depth
+        assert 0 < side * (hip[0] - parts.midline) < side * (leg[1] - parts.midline) + leg[3]
+        assert leg[2] - leg[3] < hip[1] < leg[2] + leg[3]
+
+
 def test_no_legs_is_not_a_person():
     rng = np.random.default_rng(0)
     angle = rng.uniform(0, 2 * np.pi, 20_000)

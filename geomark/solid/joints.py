@@ -117,13 +117,21 @@ def hip_centre(parts, side):
     h = parts.stature
     z = HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * parts.crotch
     band = parts.torso[np.abs(parts.torso[:, 2] - z) < 0.015 * h]
-    if len(band) < 10:
-        return np.full(3, np.nan)
-    mine = band[side * (band[:, 0] - parts.midline) >= 0]
-    outer = np.quantile(side * (mine[:, 0] - parts.midline), 0.98) if len(mine) else 0.0
-    front, back = np.quantile(band[:, 1], [0.02, 0.98])
-    if not parts.all_round:
+    if len(band) >= 10:
+        mine = band[side * (band[:, 0] - parts.midline) >= 0]
+        outer = np.quantile(side * (mine[:, 0] - parts.midline), 0.98) if len(mine) else 0.0
+        front, back = np.quantile(band[:, 1], [0.02, 0.98])
         width = np.subtract(*np.quantile(band[:, 0], [0.98, 0.02]))
+    else:
+        # the joint's height falls below the crotch (a low pelvis, or thighs
+        # that meet high): there the pelvis is the two thighs' sections
+        tops = {s: leg[np.argmin(np.abs(leg[:, 0] - z))] for s, leg in parts.legs.items()}
+        outer = side * (tops[side][1] - parts.midline) + tops[side][3]
+        tops = tops.values()
+        front = min(t[2] - t[3] for t in tops)
+        back = max(t[2] + t[3] for t in tops)
+        width = max(t[1] + t[3] for t in tops) - min(t[1] - t[3] for t in tops)
+    if not parts.all_round:
         back = front + PELVIS_DEPTH_PER_WIDTH * width
     x = parts.midline + side * HIP_WIDTH * outer
     return np.array([x, front + HIP_DEPTH * (back - front), z])

@@ -257,7 +257,9 @@ def _follow_legs(slabs, stature, cell, midline, all_round):
         nearest = {}
         for side in (1, -1):
             centre = last[side][1:3]
-            gaps = [np.min(np.hypot(*(p[:, :2] - centre).T)) for p in pieces]
+            # how far each piece lies outside the leg's last section: a thick
+            # thigh's own surface is more than ``reach`` from its centre
+            gaps = [np.min(np.hypot(*(p[:, :2] - centre).T)) - last[side][3] for p in pieces]
             j = int(np.argmin(gaps)) if gaps else -1
             nearest[side] = j if j >= 0 and gaps[j] < reach else -1
         if nearest[1] == nearest[-1] and nearest[1] >= 0:
