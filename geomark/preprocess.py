@@ -810,11 +810,34 @@ def _check_one_body(points, stature=None):
             continue
         centres = np.array([section[labels == k, :2].mean(axis=0) for k in pieces])
         apart = np.linalg.norm(centres - centres[np.argmax(sizes[pieces])], axis=1)
-        if (apart >= SECOND_BODY_MM).any():
+        if (apart >= SECOND_BODY_MM).any() and not _joined_above(
+            points, section, labels, pieces, low + fraction * height, 0.2 * height
+        ):
             raise NotAHumanScanError(
                 f"expected one standing person, got {1 + int((apart >= SECOND_BODY_MM).sum())} "
                 f"separate bodies {apart.max():.0f} mm apart at {name} height (two people?)"
             )
+
+
+def _joined_above(points, section, labels, pieces, z, reach, cell=40.0):
+    """Whether a section's pieces are one body within ``reach`` above it: an
+    arm held far out joins the trunk at the shoulder, a second person
+    standing beside does not (26-connected ``cell``-mm voxels; not below,
+    where two people's hanging hands may touch)."""
+    lo, hi = np.searchsorted(points[:, 2], [z - 0.02 * reach, z + reach])
+    band = points[lo:hi]
+    origin = band.min(axis=0)
+    cells = np.floor((band - origin) / cell).astype(np.int64)
+    grid = np.zeros(cells.max(axis=0) + 1, dtype=bool)
+    grid[tuple(cells.T)] = True
+    voxels, _ = ndimage.label(grid, structure=np.ones((3, 3, 3)))
+    ids = set()
+    for k in pieces:
+        mine = np.floor((section[labels == k] - origin) / cell).astype(np.int64)
+        inside = np.all((mine >= 0) & (mine < grid.shape), axis=1)
+        ids.update(np.unique(voxels[tuple(mine[inside].T)]).tolist())
+    ids.discard(0)
+    return len(ids) == 1
 
 
 def _by_height(points, target=30_000):

@@ -209,6 +209,46 @@ def test_no_legs_is_not_a_person():
         find_parts(pole, 1700.0)
 
 
+# --- joints -----------------------------------------------------------------
+
+
+def test_the_knee_is_placed_between_its_height_and_the_legs_bend():
+    from geomark.solid.joints import KNEE_BEND_BELOW, KNEE_HEIGHT, knee_height
+
+    h = 1700.0
+    z = np.arange(100.0, 800.0, 10.0)
+    for bend in (0.27 * h, 0.30 * h):
+        # the sections' centre moves 30 mm forwards round the bend
+        forwards = -15 * np.tanh((z - bend) / 30)
+        leg = np.column_stack([z, np.zeros_like(z), forwards, np.full_like(z, 50)])
+        expected = 0.5 * KNEE_HEIGHT * h + 0.5 * (bend + KNEE_BEND_BELOW * h)
+        assert knee_height(leg, h) == pytest.approx(expected, abs=3.0)
+    short = np.column_stack([z[z < 450], np.zeros(35), np.zeros(35), np.full(35, 50)])
+    assert knee_height(short, h) == KNEE_HEIGHT * h
+
+
+def test_section_radii_of_a_tube():
+    from geomark.solid.joints import section_radii
+
+    rng = np.random.default_rng(0)
+    angle, z = rng.uniform(0, 2 * np.pi, 4000), rng.uniform(0, 300, 4000)
+    tube = np.column_stack([30 * np.cos(angle), 30 * np.sin(angle), z])
+    line = np.column_stack([np.zeros(21), np.zeros(21), np.arange(0, 301, 15.0)])
+    np.testing.assert_allclose(section_radii(tube, line)[1:-1], 30.0, atol=1.0)
+
+
+def test_the_wrist_is_the_narrowest_section_before_the_hand():
+    from geomark.solid.joints import wrist_section
+
+    h = 1700.0
+    along = np.arange(0.0, 600.0, 15.0)
+    # forearm tapering from 40 to 25 mm at 450 mm, then the hand widening to 45
+    radii = np.interp(along, [0, 450, 540, 599], [40, 25, 45, 30])
+    assert along[wrist_section(along, radii, h)] == pytest.approx(450.0, abs=15.0)
+    assert wrist_section(along, np.linspace(40, 25, len(along)), h) is None  # no hand
+    assert wrist_section(along[:4], radii[:4], h) is None
+
+
 # --- the method -----------------------------------------------------------
 
 

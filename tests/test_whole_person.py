@@ -27,6 +27,27 @@ def samples():
     return out
 
 
+def _tube(start, stop, radius, n, rng):
+    t, angle = rng.uniform(0, 1, n), rng.uniform(0, 2 * np.pi, n)
+    axis = np.asarray(start) + t[:, None] * (np.asarray(stop) - np.asarray(start))
+    return axis + radius * np.column_stack([np.cos(angle), np.sin(angle), np.zeros(n)])
+
+
+def test_an_arm_held_far_out_is_not_a_second_person():
+    from geomark.preprocess import _by_height, _check_one_body
+
+    rng = np.random.default_rng(0)
+    trunk = _tube([0, 0, 0], [0, 0, 1700], 150.0, 40_000, rng)
+    # an arm from the shoulder out and down across chest height (0.75 of
+    # stature), its section there 400 mm from the trunk's: joined above
+    arm = _tube([150, 0, 1450], [650, 0, 1150], 45.0, 8_000, rng)
+    _check_one_body(_by_height(np.concatenate([trunk, arm])), 1700.0)
+    # the same piece standing apart is a second body
+    apart = _tube([550, 0, 1150], [650, 0, 1400], 45.0, 8_000, rng)
+    with pytest.raises(NotAHumanScanError, match="separate bodies"):
+        _check_one_body(_by_height(np.concatenate([trunk, apart])), 1700.0)
+
+
 def rotation_x(degrees):
     c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])

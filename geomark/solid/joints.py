@@ -26,6 +26,8 @@ are fractions of stature or of the part's own size; they are fitted on the
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
+from scipy.spatial import cKDTree
 
 from ..markers import MARKER_NAMES
 from .parts import centre_line
@@ -34,6 +36,15 @@ from .sections import group_range
 #: Heights of the ankle and knee joint centres, fractions of stature.
 ANKLE_HEIGHT = 0.041
 KNEE_HEIGHT = 0.2895
+#: Below the knee the calf lies behind the leg's axis, above it the thigh in
+#: front: going up, the sections' centre moves forwards fastest (smoothed
+#: over KNEE_SMOOTH) in KNEE_BAND, KNEE_BEND_BELOW under the joint. The knee's
+#: height is the mean of that and KNEE_HEIGHT (fitted on the tune
+#: population: 11.7 mm rms against 16.7 for KNEE_HEIGHT alone and 15.9 for
+#: the bend alone, whose errors are nearly independent); all of stature.
+KNEE_BAND = (0.25, 0.33)
+KNEE_SMOOTH = 0.01
+KNEE_BEND_BELOW = 0.0185
 #: The leg's centre at the ankle is read on the shank this far above it (of stature).
 ANKLE_READ = 0.035
 #: The joint centres lie behind (+) the centre of the leg's section at their
@@ -55,6 +66,16 @@ HIP_DEPTH = 0.33
 PELVIS_DEPTH_PER_WIDTH = 0.63
 #: The elbow is looked for no nearer the arm's end than a hand's length (of stature).
 HAND = 0.095
+#: The hand is the widest section of the arm within PALM of its end, the
+#: wrist the narrowest within WRIST_SEARCH before it. That narrowest section
+#: lies about 10 mm above the wrist joint and on 15 mm steps of the centre
+#: line, so it is averaged with the point a forearm's length from the
+#: elbow when the two agree within WRIST_AGREE (all of stature; on the tune
+#: population the wrists' mean error fell from 33.2 to 30.5 mm, against 34 for
+#: the narrowest section alone).
+PALM = 0.07
+WRIST_SEARCH = 0.10
+WRIST_AGREE = 0.04
 #: The elbow lies this far (of stature) from the shoulder joint centre.
 UPPER_ARM = 0.136
 #: The wrist lies this far (of stature) from the elbow.
@@ -95,7 +116,7 @@ def joint_markers(parts, points):
     for side, name in ((1, "left"), (-1, "right")):
         leg = parts.legs[side]
         out[f"{name}_ankle"] = _leg_joint(leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK, h)
-        out[f"{name}_knee"] = _leg_joint(leg, KNEE_HEIGHT * h, 0.0, KNEE_BACK, h)
+        out[f"{name}_knee"] = _leg_joint(leg, knee_height(leg, h), 0.0, KNEE_BACK, h)
         out[f"{name}_hip"] = hip_centre(parts, side)
         shoulder, elbow, wrist = arm_joints(parts, side, points)
         if elbow is None:
@@ -149,15 +170,53 @@ def arm_joints(parts, side, points):
     if len(line) < 6 or along[-1] < 0.2 * h:
         return shoulder, None, None
     if not parts.all_round:
-        # a single view sees the front half of the arm, whose points' mean
-        # lies 2r/pi in front of its axis; the shoulder's top is seen from
-        # the front as well
-        back = np.array([0.0, 2.0 / np.pi * arm_radius(cloud, h), 0.0])
+        # a single view sees the front half of the arm, its pixels evenly
+        # spaced across the image, so their mean lies pi r / 4 in front of
+        # the axis; the shoulder's top is seen from the front as well
+        back = np.array([0.0, np.pi / 4 * arm_radius(cloud, h), 0.0])
         line, shoulder = line + back, shoulder + back
     hand_along = along[-1] - HAND * h
     elbow, elbow_along = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
-    wrist, _ = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
+    wrist, wrist_along = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
+    narrowest = wrist_section(along, section_radii(cloud, line), h)
+    if narrowest is not None and abs(along[narrowest] - wrist_along) < WRIST_AGREE * h:
+        wrist = (wrist + line[narrowest]) / 2
     return shoulder, elbow, wrist
+
+
+def section_radii(cloud, line):
+    """Each centre-line point's section radius: the median distance to it of
+    the arm's points nearest to it (nan where fewer than 5 are)."""
+    _, nearest = cKDTree(line).query(cloud)
+    distance = np.linalg.norm(cloud - line[nearest], axis=1)
+    order = np.argsort(nearest, kind="stable")
+    starts = np.searchsorted(nearest[order], np.arange(len(line) + 1))
+    return np.array(
+        [
+            np.median(distance[order[a:b]]) if b - a >= 5 else np.nan
+            for a, b in zip(starts[:-1], starts[1:])
+        ]
+    )
+
+
+def wrist_section(along, radii, h):
+    """Index of the narrowest section between the forearm and the hand: the
+    hand is the widest section within :data:`PALM` of the arm's end, the wrist
+    the narrowest within :data:`WRIST_SEARCH` before it; None without a hand
+    (no section before it narrower than 85 % of it)."""
+    seen = np.isfinite(radii)
+    if seen.sum() < 6:
+        return None
+    r = np.interp(along, along[seen], radii[seen])
+    r = np.convolve(np.pad(r, 1, mode="edge"), np.ones(3) / 3, mode="valid")
+    near_end = np.flatnonzero(along > along[-1] - PALM * h)
+    if len(near_end) < 2:
+        return None
+    palm = near_end[np.argmax(r[near_end])]
+    before = np.flatnonzero((along < along[palm]) & (along > along[palm] - WRIST_SEARCH * h))
+    if len(before) < 2 or r[before].min() > 0.85 * r[palm]:
+        return None
+    return int(before[np.argmin(r[before])])
 
 
 def arm_radius(cloud, h):
@@ -203,6 +262,17 @@ def head_centre(parts):
     if not np.all(np.isfinite(centre)) or np.linalg.norm(solution[:3]) > 0.1 * parts.stature:
         centre = mean
     return centre + np.asarray(HEAD_OFFSET) * parts.stature
+
+
+def knee_height(leg, h):
+    """A knee joint centre's height from its leg's sections (z, x, y, r rows)."""
+    z = np.arange(KNEE_BAND[0] - 0.05, KNEE_BAND[1] + 0.05, 0.001) * h
+    inside = (z >= KNEE_BAND[0] * h) & (z <= KNEE_BAND[1] * h)
+    if leg[0, 0] > z[inside][0] or leg[-1, 0] < z[inside][-1]:
+        return KNEE_HEIGHT * h  # the leg's sections do not span the knee
+    y = gaussian_filter1d(np.interp(z, leg[:, 0], leg[:, 2]), KNEE_SMOOTH * h / (0.001 * h))
+    bend = z[inside][np.argmin(np.gradient(y, z)[inside])]
+    return 0.5 * KNEE_HEIGHT * h + 0.5 * (bend + KNEE_BEND_BELOW * h)
 
 
 def _leg_joint(leg, z, above, back, h):
