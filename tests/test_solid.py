@@ -249,6 +249,53 @@ def test_the_wrist_is_the_narrowest_section_before_the_hand():
     assert wrist_section(along[:4], radii[:4], h) is None
 
 
+def _tube_along(start, stop, radius, n, rng, *, arc=2 * np.pi):
+    """Points on a tube round the segment start-stop (an arc of it facing -y)."""
+    start, stop = np.asarray(start, float), np.asarray(stop, float)
+    u = (stop - start) / np.linalg.norm(stop - start)
+    e1 = np.cross(u, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    e2 *= -np.sign(e2[1]) if e2[1] else 1.0  # e2 towards the front (-y)
+    t, angle = rng.uniform(0, 1, n), rng.uniform(-arc / 2, arc / 2, n)
+    ring = radius * (np.cos(angle)[:, None] * e2 + np.sin(angle)[:, None] * e1)
+    return start + t[:, None] * (stop - start) + ring
+
+
+def test_arm_radius_and_limb_centre_of_a_whole_and_a_front_half_tube():
+    from geomark.solid.joints import arm_radius, limb_centre
+
+    rng = np.random.default_rng(0)
+    start, stop = [200.0, 0.0, 1300.0], [350.0, -60.0, 900.0]  # out, forwards, down
+    for arc in (2 * np.pi, np.pi):
+        tube = _tube_along(start, stop, 35.0, 6000, rng, arc=arc)
+        line, _ = centre_line(tube)
+        assert arm_radius(tube, line) == pytest.approx(35.0, abs=4.0)
+        middle = line[len(line) // 2]
+        centre = limb_centre(tube, line, middle, 35.0)
+        # on the tube's axis, wherever the line's points lie (the mean of a
+        # front half is 2r/pi in front of it)
+        axis = np.subtract(stop, start) / np.linalg.norm(np.subtract(stop, start))
+        off = centre - start - ((centre - start) @ axis) * axis
+        assert np.linalg.norm(off) < 5.0
+
+
+def test_a_limb_beyond_a_crease_keeps_only_its_own_depth():
+    from geomark.solid.parts import _round_limb
+
+    rng = np.random.default_rng(1)
+    # a forearm section (80 mm wide) beside the hip, with the buttock's side
+    # (x 20-60 mm beyond the crease, 300 mm deep) behind it
+    arm = np.column_stack([rng.uniform(0, 80, 300), rng.uniform(-40, 40, 300)])
+    hip = np.column_stack([rng.uniform(0, 40, 300), rng.uniform(40, 300, 300)])
+    keep = _round_limb(np.concatenate([arm, hip]), 1, 100.0)
+    assert keep[:300].mean() > 0.95 and keep[300:].mean() < 0.1
+    assert _round_limb(arm, 1, 100.0).all()  # a round section is kept whole
+    # a hand hanging palm in: 30 mm wide, 95 mm deep, kept whole too
+    hand = np.column_stack([rng.uniform(0, 30, 300), rng.uniform(-50, 45, 300)])
+    assert _round_limb(hand, 1, 100.0).all()
+
+
 # --- the method -----------------------------------------------------------
 
 

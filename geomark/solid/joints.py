@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 
 from ..markers import MARKER_NAMES
 from .parts import centre_line
-from .sections import group_range
+from .sections import circle_centre
 
 #: Heights of the ankle and knee joint centres, fractions of stature.
 ANKLE_HEIGHT = 0.041
@@ -78,6 +78,11 @@ WRIST_SEARCH = 0.10
 WRIST_AGREE = 0.04
 #: The elbow lies this far (of stature) from the shoulder joint centre.
 UPPER_ARM = 0.136
+#: The epicondyles flank the olecranon: the elbow joint centre lies behind
+#: (+y) the centre of the arm's section by this fraction of the arm's radius
+#: (tune population: the elbows' mean error 29 mm without, 21 with it and
+#: the section's circle fit).
+ELBOW_BACK = 0.5
 #: The wrist lies this far (of stature) from the elbow.
 FOREARM = 0.179
 #: The shoulder joint centre lies SHOULDER_LATERAL[0] * stature +
@@ -169,19 +174,23 @@ def arm_joints(parts, side, points):
     line, along = centre_line(cloud)
     if len(line) < 6 or along[-1] < 0.2 * h:
         return shoulder, None, None
+    radius = arm_radius(cloud, line)
     if not parts.all_round:
         # a single view sees the front half of the arm, its pixels evenly
         # spaced across the image, so their mean lies pi r / 4 in front of
         # the axis; the shoulder's top is seen from the front as well
-        back = np.array([0.0, np.pi / 4 * arm_radius(cloud, h), 0.0])
+        back = np.array([0.0, np.pi / 4 * radius, 0.0])
         line, shoulder = line + back, shoulder + back
     hand_along = along[-1] - HAND * h
     elbow, elbow_along = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
+    # the elbow's section is centred by a circle fit (an arm against the trunk
+    # loses its inner side to it), then moved back to the epicondyles
+    elbow_joint = limb_centre(cloud, line, elbow, radius) + [0.0, ELBOW_BACK * radius, 0.0]
     wrist, wrist_along = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
     narrowest = wrist_section(along, section_radii(cloud, line), h)
     if narrowest is not None and abs(along[narrowest] - wrist_along) < WRIST_AGREE * h:
         wrist = (wrist + line[narrowest]) / 2
-    return shoulder, elbow, wrist
+    return shoulder, elbow_joint, wrist
 
 
 def section_radii(cloud, line):
@@ -219,13 +228,43 @@ def wrist_section(along, radii, h):
     return int(before[np.argmin(r[before])])
 
 
-def arm_radius(cloud, h):
-    """An arm's radius: half the narrower quarter of its horizontal sections' widths
-    (a section across an arm held out from the body is longer than the arm is wide)."""
-    slab = np.floor(cloud[:, 2] / (0.01 * h)).astype(np.int64)
-    _, index = np.unique(slab, return_inverse=True)
-    low, high = group_range(index, cloud[:, 0])
-    return float(np.quantile(high - low, 0.25) / 2)
+def limb_centre(cloud, line, point, radius, half=15.0):
+    """The centre of a limb's section across its centre line at ``point``:
+    a circle fit to the points within ``half`` mm of the plane through it
+    normal to the line, which centres a limb seen from one side or cut
+    against the trunk; ``point`` itself when the fit is not a limb's."""
+    k = int(np.argmin(np.linalg.norm(line - point, axis=1)))
+    u = line[min(k + 2, len(line) - 1)] - line[max(k - 2, 0)]
+    if not np.linalg.norm(u):
+        return point
+    u = u / np.linalg.norm(u)
+    e1 = np.cross(u, [0.0, 1.0, 0.0]) if abs(u[1]) < 0.9 else np.cross(u, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    d = cloud - point
+    near = np.abs(d @ u) < half
+    if near.sum() < 10:
+        return point
+    flat = np.column_stack([d[near] @ e1, d[near] @ e2])
+    centre, r = circle_centre(flat)
+    if not (0.5 * radius <= r <= 2.0 * radius) or np.hypot(*centre) > radius:
+        return point
+    return point + centre[0] * e1 + centre[1] * e2
+
+
+def arm_radius(cloud, line):
+    """An arm's radius: half its median width across the centre line in the
+    front view (x, z), which a single view sees as fully as an all-round
+    scan, whichever way the arm points."""
+    _, nearest = cKDTree(line).query(cloud)
+    direction = np.gradient(line, axis=0)[:, [0, 2]]
+    direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
+    across = np.column_stack([-direction[:, 1], direction[:, 0]])
+    offset = ((cloud - line[nearest])[:, [0, 2]] * across[nearest]).sum(axis=1)
+    order = np.argsort(nearest, kind="stable")
+    starts = np.searchsorted(nearest[order], np.arange(len(line) + 1))
+    widths = [np.ptp(offset[order[a:b]]) for a, b in zip(starts[:-1], starts[1:]) if b - a >= 10]
+    return float(np.median(widths) / 2) if widths else 0.0
 
 
 def shoulder_centre(parts, side, points):

@@ -34,6 +34,11 @@ NECK_BAND = (0.79, 0.93)
 #: An arm's horizontal section is at most this wide (of stature): wider
 #: pieces beyond a crease are the shoulder's slope, not an arm.
 MAX_LIMB_WIDTH = 0.075
+#: A limb's section beyond a crease is at most LIMB_DEPTH times as deep
+#: (front to back) as it is wide, or HAND_DEPTH of stature deep (a hand
+#: hanging palm in); what lies deeper is the trunk behind it.
+LIMB_DEPTH = 1.4
+HAND_DEPTH = 0.065
 #: No arm reaches above this height (of stature; the acromia are at ~0.82).
 ARM_TOP = 0.86
 #: Two legs are apart (separate pieces) in at least this many slabs below
@@ -346,10 +351,28 @@ def _split_trunk(pts, cell, midline, all_round, reach, stature):
         cut = crease(body[:, :2], midline, side, all_round=all_round, limb=limb, **fine)
         if cut is not None:
             attached = side * (body[:, 0] - cut) > 0
+            attached[attached] = _round_limb(body[attached], side, HAND_DEPTH * stature)
             mine = np.concatenate([mine, body[attached]])
             body = body[~attached]
         beside[side] = mine
     return body, beside
+
+
+def _round_limb(part, side, hand):
+    """Which points beyond a crease are the limb: its section is about as deep
+    as it is wide, or as deep as a hand (``hand`` mm) seen edge-on, so when the
+    part is deeper (a forearm hanging against the hip, the buttock's side
+    behind it), only that depth round the limb's outermost points is kept."""
+    keep = np.ones(len(part), dtype=bool)
+    if len(part) < 10:
+        return keep
+    depth = max(LIMB_DEPTH * np.ptp(part[:, 0]), hand)
+    if np.ptp(part[:, 1]) <= depth:
+        return keep
+    outward = side * part[:, 0]
+    outer = outward >= np.quantile(outward, 0.8)
+    centre = np.median(part[outer, 1])
+    return np.abs(part[:, 1] - centre) <= depth / 2
 
 
 def _neck(widths, stature):
