@@ -89,6 +89,19 @@ def run(population, method, variant):
     return est, truths, records, seconds, failed
 
 
+def gross_errors(estimates, errors, limit=100.0):
+    """How many markers are more than ``limit`` mm off, and how many of
+    those carry no flag (the errors a user would not be warned of)."""
+    off = np.nan_to_num(errors, nan=0.0) > limit
+    silent = [
+        not ms.flags.get(name)
+        for ms, row in zip(estimates, off)
+        for name, bad in zip(MARKER_NAMES, row)
+        if bad
+    ]
+    return int(off.sum()), int(sum(silent))
+
+
 def girth_rows(name, records):
     """Girth/stature quantiles of a population against ANSUR II's, by gender."""
     from geomark.ansur import load_ansur
@@ -131,8 +144,9 @@ def main(argv=None):
     methods = args.method or list(METHODS)
     variants = args.variants.split(",")
     summary = [
-        "| population | method | variant | scans | failed | mean | median | max | s/scan |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|",
+        "| population | method | variant | scans | failed | mean | median | max "
+        "| > 100 mm (unflagged) | s/scan |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     per_marker = [
         "| population | method | " + " | ".join(MARKER_NAMES) + " |",
@@ -154,14 +168,18 @@ def main(argv=None):
             for variant in variants:
                 est, truths, records, seconds, failed = run(population, method, variant)
                 if not est:
-                    summary.append(f"| {name} | {method} | {variant} | 0 | {len(failed)} | | | | |")
+                    summary.append(
+                        f"| {name} | {method} | {variant} | 0 | {len(failed)} | | | | | |"
+                    )
                     continue
                 table = error_table(est, truths)
                 errors = table["errors"]
+                gross, unflagged = gross_errors(est, errors)
                 summary.append(
                     f"| {name} | {method} | {variant} | {len(est)} | {len(failed)} "
                     f"| {np.nanmean(errors):.1f} | {np.nanmedian(errors):.1f} "
-                    f"| {np.nanmax(errors):.0f} | {np.median(seconds):.2f} |"
+                    f"| {np.nanmax(errors):.0f} | {gross} ({unflagged}) "
+                    f"| {np.median(seconds):.2f} |"
                 )
                 print(summary[-1], flush=True)
                 if variant != "clean":

@@ -366,6 +366,22 @@ def test_an_arm_too_short_to_follow_is_inferred_straight_below_the_shoulder(samp
     np.testing.assert_allclose(elbow[:2], shoulder[:2], atol=1e-9)
 
 
+def test_a_forearm_not_followed_gives_an_inferred_wrist_only(sample_parts):
+    prepared, parts = sample_parts
+    h = prepared.stature
+    # the arm cut off half way down the forearm: the upper arm is followed,
+    # the forearm not far enough
+    elbow_z = joint_markers(parts, prepared.points)[0][MARKER_NAMES.index("left_elbow")][2]
+    upper = parts.arms[1][parts.arms[1][:, 2] > elbow_z - 0.09 * h]
+    short = dataclasses.replace(parts, arms={1: upper, -1: parts.arms[-1]})
+    markers, flags = joint_markers(short, prepared.points)
+    assert FLAG_INFERRED in flags["left_wrist"] and FLAG_INFERRED not in flags["left_elbow"]
+    assert not flags["right_wrist"]
+    elbow, wrist = (markers[MARKER_NAMES.index(f"left_{j}")] for j in ("elbow", "wrist"))
+    np.testing.assert_allclose(wrist[:2], elbow[:2], atol=1e-9)
+    assert elbow[2] - wrist[2] == pytest.approx(0.179 * h)
+
+
 @pytest.fixture(scope="module")
 def plain_error():
     body = make_body(30_000, rng=3)

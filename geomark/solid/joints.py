@@ -85,6 +85,9 @@ UPPER_ARM = 0.136
 ELBOW_BACK = 0.5
 #: The wrist lies this far (of stature) from the elbow.
 FOREARM = 0.179
+#: A forearm was followed when the centre line reaches this share of its
+#: length beyond the elbow; else the wrist is inferred.
+FOREARM_SEEN = 0.8
 #: The shoulder joint centre lies SHOULDER_LATERAL[0] * stature +
 #: SHOULDER_LATERAL[1] * (the shoulders' half breadth in SHOULDER_BAND, of
 #: stature) from the midline, and SHOULDER_DROP * stature under the top of
@@ -111,8 +114,8 @@ def joint_markers(parts, points):
     -------
     (13, 3) float, dict of str to list of str
         Markers in :data:`~geomark.markers.MARKER_NAMES` order and their
-        flags: ``"inferred"`` for an elbow and wrist placed straight below
-        the shoulder when the arm was not found, ``"not_found"`` (and nan)
+        flags: ``"inferred"`` for an elbow (wrist) placed straight below the
+        shoulder (elbow) when the arm (forearm) was not found, ``"not_found"`` (and nan)
         where a part was missing altogether.
     """
     h = parts.stature
@@ -127,8 +130,10 @@ def joint_markers(parts, points):
         if elbow is None:
             # no arm to follow: hanging straight down from the shoulder
             elbow = shoulder - np.array([0.0, 0.0, UPPER_ARM * h])
-            wrist = elbow - np.array([0.0, 0.0, FOREARM * h])
             flags[f"{name}_elbow"].append("inferred")
+        if wrist is None:
+            # no forearm followed (lost against the body): straight down
+            wrist = elbow - np.array([0.0, 0.0, FOREARM * h])
             flags[f"{name}_wrist"].append("inferred")
         out.update({f"{name}_shoulder": shoulder, f"{name}_elbow": elbow, f"{name}_wrist": wrist})
     out["head"] = head_centre(parts)
@@ -165,7 +170,7 @@ def hip_centre(parts, side):
 
 def arm_joints(parts, side, points):
     """Shoulder, elbow and wrist of one arm; elbow and wrist None when the arm
-    was not found."""
+    was not found, the wrist None when the forearm was not."""
     h = parts.stature
     shoulder = shoulder_centre(parts, side, points)
     cloud = parts.arms[side]
@@ -186,6 +191,9 @@ def arm_joints(parts, side, points):
     # the elbow's section is centred by a circle fit (an arm against the trunk
     # loses its inner side to it), then moved back to the epicondyles
     elbow_joint = limb_centre(cloud, line, elbow, radius) + [0.0, ELBOW_BACK * radius, 0.0]
+    beyond = along >= elbow_along
+    if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
+        return shoulder, elbow_joint, None
     wrist, wrist_along = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
     narrowest = wrist_section(along, section_radii(cloud, line), h)
     if narrowest is not None and abs(along[narrowest] - wrist_along) < WRIST_AGREE * h:
