@@ -44,7 +44,10 @@ FOOT_AREA_RATIO = 1.5
 #: its points and :data:`SECOND_BODY_MM` away from the largest are separate
 #: bodies: an arm, a hand or stray returns hold far fewer, and two torsos
 #: (~250 mm deep) or heads cannot be closer, while the tops of the two
-#: shoulders of a scan cut at the shoulders are.
+#: shoulders of a scan cut at the shoulders are. An arm held far out (50 deg
+#: from the body, the elbow bent) can hold that share at chest height: it is
+#: one body with the trunk because the two are joined within a fifth of the
+#: height above the section (at the shoulder), which two people are not.
 SECOND_BODY_SHARE = 0.25
 SECOND_BODY_MM = 300.0
 
@@ -344,9 +347,10 @@ def check_whole_person(points, *, stature=None):
     that they hold for any stature and build:
 
     * one body: the horizontal sections at head and chest height are one
-      piece each (two people side by side or one behind the other show two
-      pieces of similar size there; a stray blob or a detached hand is small
-      or elsewhere);
+      piece each, or pieces joined just above (two people side by side or one
+      behind the other show two pieces of similar size there, not joined; a
+      stray blob or a detached hand is small or elsewhere; an arm held far
+      out joins the trunk at the shoulder);
     * a head: the top :data:`HEAD_FRACTION` of the height at least is
       narrower than half the upper body's greatest breadth (a scan cut at the
       neck or the shoulders reaches that breadth within centimetres of its

@@ -382,6 +382,23 @@ def test_a_forearm_not_followed_gives_an_inferred_wrist_only(sample_parts):
     assert elbow[2] - wrist[2] == pytest.approx(0.179 * h)
 
 
+def test_a_wrist_beyond_a_gap_in_the_forearm_is_flagged(sample_parts):
+    prepared, parts = sample_parts
+    markers, flags = joint_markers(parts, prepared.points)
+    assert not flags["left_wrist"]
+    elbow, wrist = (markers[MARKER_NAMES.index(f"left_{j}")] for j in ("elbow", "wrist"))
+    # the middle half of the forearm not seen (the yardstick's "forearm" case)
+    arm = parts.arms[1]
+    t = np.clip((arm - elbow) @ (wrist - elbow) / np.sum((wrist - elbow) ** 2), 0, 1)
+    off = np.linalg.norm(arm - elbow - t[:, None] * (wrist - elbow), axis=1)
+    cut = dataclasses.replace(
+        parts, arms={1: arm[~((t > 0.3) & (t < 0.8) & (off < 60))], -1: parts.arms[-1]}
+    )
+    _, flags = joint_markers(cut, prepared.points)
+    assert FLAG_INFERRED in flags["left_wrist"] and FLAG_INFERRED not in flags["left_elbow"]
+    assert not flags["right_wrist"]
+
+
 @pytest.fixture(scope="module")
 def plain_error():
     body = make_body(30_000, rng=3)

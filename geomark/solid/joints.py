@@ -86,8 +86,13 @@ ELBOW_BACK = 0.5
 #: The wrist lies this far (of stature) from the elbow.
 FOREARM = 0.179
 #: A forearm was followed when the centre line reaches this share of its
-#: length beyond the elbow; else the wrist is inferred.
+#: length beyond the elbow; else the wrist is inferred. A wrist whose centre
+#: line jumps more than FOREARM_GAP of stature on its way from the elbow (a
+#: part of the forearm not seen) is flagged inferred too: on the tune
+#: population that flags 2 of 40 clean left wrists and 39 of 40 with the
+#: middle of the forearm removed, every one more than 100 mm off among them.
 FOREARM_SEEN = 0.8
+FOREARM_GAP = 0.05
 #: The shoulder joint centre lies SHOULDER_LATERAL[0] * stature +
 #: SHOULDER_LATERAL[1] * (the shoulders' half breadth in SHOULDER_BAND, of
 #: stature) from the midline, and SHOULDER_DROP * stature under the top of
@@ -126,7 +131,9 @@ def joint_markers(parts, points):
         out[f"{name}_ankle"] = _leg_joint(leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK, h)
         out[f"{name}_knee"] = _leg_joint(leg, knee_height(leg, h), 0.0, KNEE_BACK, h)
         out[f"{name}_hip"] = hip_centre(parts, side)
-        shoulder, elbow, wrist = arm_joints(parts, side, points)
+        shoulder, elbow, wrist, across_gap = arm_joints(parts, side, points)
+        if across_gap:
+            flags[f"{name}_wrist"].append("inferred")
         if elbow is None:
             # no arm to follow: hanging straight down from the shoulder
             elbow = shoulder - np.array([0.0, 0.0, UPPER_ARM * h])
@@ -169,16 +176,17 @@ def hip_centre(parts, side):
 
 
 def arm_joints(parts, side, points):
-    """Shoulder, elbow and wrist of one arm; elbow and wrist None when the arm
-    was not found, the wrist None when the forearm was not."""
+    """Shoulder, elbow and wrist of one arm, and whether the wrist was placed
+    across a gap in the forearm (a part of it not seen); elbow and wrist None
+    when the arm was not found, the wrist None when the forearm was not."""
     h = parts.stature
     shoulder = shoulder_centre(parts, side, points)
     cloud = parts.arms[side]
     if len(cloud) < 30:
-        return shoulder, None, None
+        return shoulder, None, None, False
     line, along = centre_line(cloud)
     if len(line) < 6 or along[-1] < 0.2 * h:
-        return shoulder, None, None
+        return shoulder, None, None, False
     radius = arm_radius(cloud, line)
     if not parts.all_round:
         # a single view sees the front half of the arm, its pixels evenly
@@ -193,12 +201,16 @@ def arm_joints(parts, side, points):
     elbow_joint = limb_centre(cloud, line, elbow, radius) + [0.0, ELBOW_BACK * radius, 0.0]
     beyond = along >= elbow_along
     if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
-        return shoulder, elbow_joint, None
+        return shoulder, elbow_joint, None, False
     wrist, wrist_along = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
+    forearm = line[(along >= elbow_along) & (along <= wrist_along)]
+    across_gap = len(forearm) > 1 and np.linalg.norm(np.diff(forearm, axis=0), axis=1).max() > (
+        FOREARM_GAP * h
+    )
     narrowest = wrist_section(along, section_radii(cloud, line), h)
     if narrowest is not None and abs(along[narrowest] - wrist_along) < WRIST_AGREE * h:
         wrist = (wrist + line[narrowest]) / 2
-    return shoulder, elbow_joint, wrist
+    return shoulder, elbow_joint, wrist, across_gap
 
 
 def section_radii(cloud, line):
