@@ -53,12 +53,15 @@ ANKLE_READ = 0.035
 KNEE_BACK = 0.3
 ANKLE_BACK = -0.25
 #: Hip joint centre: its height is HIP_HEIGHT[0] * stature + HIP_HEIGHT[1] *
-#: crotch height (fitted on the tune population: residual 17 mm, against 23
-#: for a fraction of stature alone and 36 for a fixed rise above the crotch,
-#: whose detection is noisy where the thighs touch); its lateral place lies
-#: between the midline and the side of the pelvis, its depth between the
-#: pelvis' front (0) and back (1).
-HIP_HEIGHT = (0.367, 0.326)
+#: the knees' mean height. In ANSUR II's 6,068 adults trochanterion height
+#: is 0.2162 stature + 1.0598 lateral femoral epicondyle height (rms 20 mm,
+#: against 26 for stature alone); the joint centre lies 0.0021 of stature
+#: under it on the tune population (rms 25 mm there, against 29 for stature
+#: alone and 32 for the stature-and-crotch rule used before, the crotch
+#: being found too low where thighs touch). Its lateral place lies between
+#: the midline and the side of the pelvis, its depth between the pelvis'
+#: front (0) and back (1).
+HIP_HEIGHT = (0.2141, 1.0598)
 HIP_WIDTH = 0.40
 HIP_DEPTH = 0.33
 #: A single view sees only the pelvis' front; its depth is then this
@@ -130,7 +133,9 @@ def joint_markers(parts, points):
         leg = parts.legs[side]
         out[f"{name}_ankle"] = _leg_joint(leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK, h)
         out[f"{name}_knee"] = _leg_joint(leg, knee_height(leg, h), 0.0, KNEE_BACK, h)
-        out[f"{name}_hip"] = hip_centre(parts, side)
+    knees = np.mean([out["left_knee"][2], out["right_knee"][2]])
+    for side, name in ((1, "left"), (-1, "right")):
+        out[f"{name}_hip"] = hip_centre(parts, side, HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * knees)
         shoulder, elbow, wrist, across_gap = arm_joints(parts, side, points)
         if across_gap:
             flags[f"{name}_wrist"].append("inferred")
@@ -150,10 +155,9 @@ def joint_markers(parts, points):
     return np.array([out[name] for name in MARKER_NAMES]), flags
 
 
-def hip_centre(parts, side):
-    """A hip joint centre from the pelvis' width and depth at the joint's height."""
+def hip_centre(parts, side, z):
+    """A hip joint centre at height ``z`` from the pelvis' width and depth there."""
     h = parts.stature
-    z = HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * parts.crotch
     band = parts.torso[np.abs(parts.torso[:, 2] - z) < 0.015 * h]
     if len(band) >= 10:
         mine = band[side * (band[:, 0] - parts.midline) >= 0]
