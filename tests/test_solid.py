@@ -52,6 +52,30 @@ def test_circle_centre_of_a_whole_ring_and_of_its_front_half():
     assert front.mean(axis=0)[1] == pytest.approx(-12.0 - 2 * 45.0 / np.pi, abs=0.5)
 
 
+def test_the_geometric_fit_matches_scipy_and_is_not_pulled_forward_by_noise():
+    from scipy.optimize import least_squares
+
+    from geomark.solid.sections import sphere_fit
+
+    rng = np.random.default_rng(4)
+    shifts = {"algebraic": [], "geometric": []}
+    for _ in range(40):
+        # the front 140 degrees of a 50 mm leg seen by one camera, 5 mm range noise
+        angle = rng.uniform(np.radians(200), np.radians(340), 150)
+        xy = np.column_stack([50 * np.cos(angle), 50 * np.sin(angle)])
+        xy[:, 1] += rng.normal(0.0, 5.0, len(xy))
+        centre, radius = sphere_fit(xy)
+        reference = least_squares(
+            lambda p, xy=xy: np.linalg.norm(xy - p[:2], axis=1) - p[2], [0.0, 0.0, 50.0]
+        ).x
+        np.testing.assert_allclose([*centre, radius], reference, atol=0.05)
+        shifts["geometric"].append(centre[1])
+        shifts["algebraic"].append(sphere_fit(xy, iterations=0)[0][1])
+    # the algebraic (Kasa) fit alone is pulled towards the arc (-y); the geometric one far less
+    assert np.mean(shifts["algebraic"]) < -4.0
+    assert abs(np.mean(shifts["geometric"])) < 0.5 * abs(np.mean(shifts["algebraic"]))
+
+
 def test_circle_centre_falls_back_to_the_mean_of_too_few_or_collinear_points():
     few = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
     np.testing.assert_allclose(circle_centre(few)[0], few.mean(axis=0))

@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 
 from ..markers import MARKER_NAMES
 from .parts import centre_line
-from .sections import circle_centre
+from .sections import circle_centre, sphere_fit
 
 #: Heights of the ankle and knee joint centres, fractions of stature.
 ANKLE_HEIGHT = 0.041
@@ -318,12 +318,8 @@ def head_centre(parts):
     if len(head) < 20:
         return np.full(3, np.nan)
     mean = head.mean(axis=0)
-    d = head - mean
-    a = np.column_stack([2 * d, np.ones(len(d))])
-    solution, *_ = np.linalg.lstsq(a, (d**2).sum(axis=1), rcond=None)
-    centre = mean + solution[:3]
-    if not np.all(np.isfinite(centre)) or np.linalg.norm(solution[:3]) > 0.1 * parts.stature:
-        centre = mean
+    fit = sphere_fit(head)
+    centre = mean if fit is None or np.linalg.norm(fit[0] - mean) > 0.1 * parts.stature else fit[0]
     return centre + np.asarray(HEAD_OFFSET) * parts.stature
 
 

@@ -166,6 +166,10 @@ def crease(
     return where
 
 
+#: Gauss-Newton steps of the geometric circle and sphere fits.
+GEOMETRIC_STEPS = 6
+
+
 def group_range(groups, values):
     """Per group (keys 0 .. g - 1): the least and the greatest of its ``values``
     (inf and -inf for a group with none)."""
@@ -178,12 +182,10 @@ def group_range(groups, values):
 
 
 def circle_centre(xy):
-    """Centre and radius of the circle through a section's points (least squares).
-
-    The algebraic fit (Kåsa) needs no start and finds the centre of an arc as
-    well as of a whole ring, so a limb seen from one side only is centred
-    right; a section too flat to fit (fewer than 5 points, or nearly on a
-    line) falls back to the points' mean and half their spread.
+    """Centre and radius of the circle through a section's points
+    (:func:`sphere_fit` in the plane); a section too flat to fit (fewer than
+    5 points, or nearly on a line) falls back to the points' mean and half
+    their spread.
 
     Returns
     -------
@@ -194,13 +196,44 @@ def circle_centre(xy):
     fallback = mean, float(np.ptp(xy, axis=0).max() / 2) if len(xy) else np.nan
     if len(xy) < 5:
         return fallback
-    d = xy - mean
-    a = np.column_stack([d, np.ones(len(d))])
-    b = (d**2).sum(axis=1)
-    solution, *_ = np.linalg.lstsq(a, b, rcond=None)
-    centre = solution[:2] / 2
-    radius2 = solution[2] + centre @ centre
-    spread = float(np.ptp(d, axis=0).max())
-    if radius2 <= 0 or np.sqrt(radius2) > 2 * spread:
+    fit = sphere_fit(xy)
+    if fit is None or fit[1] > 2 * float(np.ptp(xy - mean, axis=0).max()):
         return fallback
-    return mean + centre, float(np.sqrt(radius2))
+    return fit
+
+
+def sphere_fit(points, iterations=GEOMETRIC_STEPS):
+    """Centre and radius of the circle (2-D) or sphere (3-D) through points,
+    or None when they do not make one.
+
+    The algebraic fit (Kåsa) needs no start and finds the centre of an arc as
+    well as of a whole ring, so a limb seen from one side only is centred
+    too; on a short, noisy arc it is pulled towards the arc and shrinks (a
+    single view's 5 mm range noise put legs and heads 13 mm forward), so it
+    is only the start of a few Gauss-Newton steps on the points' distances
+    to the surface (the geometric fit, whose bias is far smaller).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    mean = points.mean(axis=0)
+    d = points - mean
+    a = np.column_stack([2 * d, np.ones(len(d))])
+    solution, *_ = np.linalg.lstsq(a, (d**2).sum(axis=1), rcond=None)
+    centre = solution[:-1]
+    radius2 = solution[-1] + centre @ centre
+    if not np.isfinite(radius2) or radius2 <= 0:
+        return None
+    radius = float(np.sqrt(radius2))
+    for _ in range(iterations):
+        offset = d - centre
+        distance = np.maximum(np.linalg.norm(offset, axis=1), 1e-9)
+        jacobian = np.column_stack([-offset / distance[:, None], -np.ones(len(d))])
+        residual = distance - radius
+        step, *_ = np.linalg.lstsq(jacobian, -residual, rcond=None)
+        if not np.all(np.isfinite(step)):
+            break
+        centre, radius = centre + step[:-1], radius + step[-1]
+        if np.abs(step).max() < 0.01:
+            break
+    if not np.all(np.isfinite(centre)) or radius <= 0:
+        return None
+    return mean + centre, float(radius)
