@@ -81,11 +81,13 @@ WRIST_SEARCH = 0.10
 WRIST_AGREE = 0.04
 #: The elbow lies this far (of stature) from the shoulder joint centre.
 UPPER_ARM = 0.136
-#: The epicondyles flank the olecranon: the elbow joint centre lies behind
-#: (+y) the centre of the arm's section by this fraction of the arm's radius
-#: (tune population: the elbows' mean error 29 mm without, 21 with it and
-#: the section's circle fit).
+#: The epicondyles flank the olecranon, the medial one the more prominent:
+#: the elbow joint centre lies behind (+y) and inwards of the centre of the
+#: arm's section by these fractions of the arm's radius (tune population:
+#: the elbows' mean error 29 mm with neither, 21 with the circle fit and
+#: the move back, 19.8 with the move inwards too).
 ELBOW_BACK = 0.5
+ELBOW_IN = 0.3
 #: The wrist lies this far (of stature) from the elbow.
 FOREARM = 0.179
 #: A forearm was followed when the centre line reaches this share of its
@@ -202,7 +204,9 @@ def arm_joints(parts, side, points):
     elbow, elbow_along = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
     # the elbow's section is centred by a circle fit (an arm against the trunk
     # loses its inner side to it), then moved back to the epicondyles
-    elbow_joint = limb_centre(cloud, line, elbow, radius) + [0.0, ELBOW_BACK * radius, 0.0]
+    elbow_joint = limb_centre(cloud, line, elbow, radius) + radius * np.array(
+        [-side * ELBOW_IN, ELBOW_BACK, 0.0]
+    )
     beyond = along >= elbow_along
     if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
         return shoulder, elbow_joint, None, False
