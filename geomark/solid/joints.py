@@ -221,19 +221,21 @@ def arm_joints(parts, side, points):
     return shoulder, elbow_joint, wrist, across_gap
 
 
+def _by_line_point(cloud, line):
+    """The index of each point's nearest centre-line point, and per line
+    point the indices of the points nearest to it."""
+    _, nearest = cKDTree(line).query(cloud)
+    order = np.argsort(nearest, kind="stable")
+    starts = np.searchsorted(nearest[order], np.arange(len(line) + 1))
+    return nearest, [order[a:b] for a, b in zip(starts[:-1], starts[1:])]
+
+
 def section_radii(cloud, line):
     """Each centre-line point's section radius: the median distance to it of
     the arm's points nearest to it (nan where fewer than 5 are)."""
-    _, nearest = cKDTree(line).query(cloud)
+    nearest, groups = _by_line_point(cloud, line)
     distance = np.linalg.norm(cloud - line[nearest], axis=1)
-    order = np.argsort(nearest, kind="stable")
-    starts = np.searchsorted(nearest[order], np.arange(len(line) + 1))
-    return np.array(
-        [
-            np.median(distance[order[a:b]]) if b - a >= 5 else np.nan
-            for a, b in zip(starts[:-1], starts[1:])
-        ]
-    )
+    return np.array([np.median(distance[g]) if len(g) >= 5 else np.nan for g in groups])
 
 
 def wrist_section(along, radii, h):
@@ -284,14 +286,12 @@ def arm_radius(cloud, line):
     """An arm's radius: half its median width across the centre line in the
     front view (x, z), which a single view sees as fully as an all-round
     scan, whichever way the arm points."""
-    _, nearest = cKDTree(line).query(cloud)
+    nearest, groups = _by_line_point(cloud, line)
     direction = np.gradient(line, axis=0)[:, [0, 2]]
     direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
     across = np.column_stack([-direction[:, 1], direction[:, 0]])
     offset = ((cloud - line[nearest])[:, [0, 2]] * across[nearest]).sum(axis=1)
-    order = np.argsort(nearest, kind="stable")
-    starts = np.searchsorted(nearest[order], np.arange(len(line) + 1))
-    widths = [np.ptp(offset[order[a:b]]) for a, b in zip(starts[:-1], starts[1:]) if b - a >= 10]
+    widths = [np.ptp(offset[g]) for g in groups if len(g) >= 10]
     return float(np.median(widths) / 2) if widths else 0.0
 
 
