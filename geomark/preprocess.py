@@ -807,7 +807,7 @@ def _check_one_body(points, stature=None):
         section = _slab(points, low + fraction * height, 0.015 * height)
         if len(section) < 20:
             continue
-        labels = _pieces(section[:, :2])
+        labels = connected_pieces(section[:, :2])
         sizes = np.bincount(labels)
         pieces = np.flatnonzero(sizes >= SECOND_BODY_SHARE * len(section))
         if len(pieces) < 2:
@@ -815,7 +815,7 @@ def _check_one_body(points, stature=None):
         centres = np.array([section[labels == k, :2].mean(axis=0) for k in pieces])
         apart = np.linalg.norm(centres - centres[np.argmax(sizes[pieces])], axis=1)
         if (apart >= SECOND_BODY_MM).any() and not _joined_above(
-            points, section, labels, pieces, low + fraction * height, 0.2 * height
+            points, low + fraction * height, 0.015 * height, labels, pieces, 0.2 * height
         ):
             raise NotAHumanScanError(
                 f"expected one standing person, got {1 + int((apart >= SECOND_BODY_MM).sum())} "
@@ -823,25 +823,15 @@ def _check_one_body(points, stature=None):
             )
 
 
-def _joined_above(points, section, labels, pieces, z, reach, cell=40.0):
-    """Whether a section's pieces are one body within ``reach`` above it: an
-    arm held far out joins the trunk at the shoulder, a second person
-    standing beside does not (26-connected ``cell``-mm voxels; not below,
-    where two people's hanging hands may touch)."""
-    lo, hi = np.searchsorted(points[:, 2], [z - 0.02 * reach, z + reach])
-    band = points[lo:hi]
-    origin = band.min(axis=0)
-    cells = np.floor((band - origin) / cell).astype(np.int64)
-    grid = np.zeros(cells.max(axis=0) + 1, dtype=bool)
-    grid[tuple(cells.T)] = True
-    voxels, _ = ndimage.label(grid, structure=np.ones((3, 3, 3)))
-    ids = set()
-    for k in pieces:
-        mine = np.floor((section[labels == k] - origin) / cell).astype(np.int64)
-        inside = np.all((mine >= 0) & (mine < grid.shape), axis=1)
-        ids.update(np.unique(voxels[tuple(mine[inside].T)]).tolist())
-    ids.discard(0)
-    return len(ids) == 1
+def _joined_above(points, z, half, labels, pieces, reach):
+    """Whether the ``pieces`` of the section of z-sorted ``points`` within
+    ``half`` of ``z`` are one body within ``reach`` above it: an arm held far
+    out joins the trunk at the shoulder, a second person standing beside
+    does not (not below, where two people's hanging hands may touch)."""
+    lo, hi = np.searchsorted(points[:, 2], [z - half, z + reach])
+    band = connected_pieces(points[lo:hi])
+    # the section is the band's first len(labels) points
+    return len(np.unique(band[: len(labels)][np.isin(labels, pieces)])) == 1
 
 
 def _by_height(points, target=30_000):
@@ -857,20 +847,38 @@ def _slab(points, z, half):
     return points[lo:hi]
 
 
-def _pieces(xy, cell=40.0):
-    """(n,) int : connected piece of each point of a section (8-connected ``cell``-mm cells)."""
-    cells = np.floor((xy - xy.min(axis=0)) / cell).astype(np.int64)
-    grid = np.zeros(cells.max(axis=0) + 1, dtype=bool)
-    grid[cells[:, 0], cells[:, 1]] = True
-    labels, _ = ndimage.label(grid, structure=np.ones((3, 3)))
-    return labels[cells[:, 0], cells[:, 1]] - 1
+def connected_pieces(points, cell=40.0):
+    """Label the pieces of a cloud that do not touch, in 2-D or 3-D.
+
+    Parameters
+    ----------
+    points : (n, d) float
+        A section's horizontal coordinates (d = 2) or a band of the scan (d = 3), mm.
+    cell : float
+        Grid cell, mm: points in cells that touch at a face, an edge or a
+        corner are one piece (about twice the point spacing keeps a sparse
+        scan's ring whole).
+
+    Returns
+    -------
+    (n,) int
+        Piece of every point, 0 .. p - 1, the pieces in no particular order.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) == 0:
+        return np.zeros(0, dtype=np.int64)
+    cells = tuple(np.floor((points - points.min(axis=0)) / cell).astype(np.int64).T)
+    grid = np.zeros(tuple(c.max() + 1 for c in cells), dtype=bool)
+    grid[cells] = True
+    labels, _ = ndimage.label(grid, structure=np.ones((3,) * points.shape[1], dtype=bool))
+    return labels[cells] - 1
 
 
 def _main_pieces(xy, share=0.1):
     """The points of a section's pieces holding at least ``share`` of the largest one's."""
     if len(xy) < 20:
         return xy
-    labels = _pieces(xy)
+    labels = connected_pieces(xy)
     sizes = np.bincount(labels)
     return xy[sizes[labels] >= share * sizes.max()]
 

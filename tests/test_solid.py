@@ -12,10 +12,11 @@ from geomark.evaluate import marker_errors
 from geomark.io import Scan, read_landmarks, read_scan
 from geomark.markers import FLAG_INFERRED, MARKER_NAMES
 from geomark.pipeline import SolidStages
+from geomark.preprocess import connected_pieces as blobs
 from geomark.preprocess import prepare_scan
 from geomark.solid import centre_line, find_parts, joint_markers
 from geomark.solid.parts import seen_all_round
-from geomark.solid.sections import blobs, circle_centre, crease, cut_slabs
+from geomark.solid.sections import circle_centre, crease, cut_slabs
 from geomark.synth.procedural import make_body
 from geomark.truth import truth_markers
 

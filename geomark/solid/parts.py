@@ -20,7 +20,8 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from ..errors import NotAHumanScanError
-from .sections import blobs, circle_centre, crease, cut_slabs, group_range
+from ..preprocess import connected_pieces
+from .sections import circle_centre, crease, cut_slabs, group_range
 
 #: Slab thickness, as a fraction of stature (about 10 mm).
 SLAB = 0.006
@@ -238,7 +239,7 @@ def _follow_legs(slabs, stature, cell, midline, all_round):
         if len(pts) < 8:
             continue
         z = slabs.height(i)
-        labels = blobs(pts[:, :2], cell)
+        labels = connected_pieces(pts[:, :2], cell)
         pieces = [pts[labels == j] for j in range(labels.max() + 1)]
         pieces = [p for p in pieces if len(p) >= 5]
         if not last:
@@ -331,7 +332,7 @@ def _crease_scale(cell):
 
 def _split_trunk(pts, cell, midline, all_round, reach, stature):
     """One slab above the crotch: the trunk's points, and per side what is beside it."""
-    labels = blobs(pts[:, :2], cell)
+    labels = connected_pieces(pts[:, :2], cell)
     pieces = range(labels.max() + 1)
     # the trunk: every piece reaching over the midline (an all-round scan's
     # ring breaks under the arms into a front and a back arc), else the largest

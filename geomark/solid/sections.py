@@ -4,10 +4,10 @@ The 3-D method works on the prepared scan itself (mm, CAESAR frame, floor at
 z = 0), cut into horizontal slabs: in a slab every limb is a closed curve
 (all-round scanners) or an arc (a single view) of points. Plain functions:
 
-* :func:`cut_slabs` sorts the points into slabs once;
-* :func:`blobs` splits one slab's points into the pieces that do not touch
-  in 3-D (a forearm in front of the hip is its own piece, though it overlaps
-  the hip in the coronal projection);
+* :func:`cut_slabs` sorts the points into slabs once, which
+  :func:`geomark.preprocess.connected_pieces` splits into the pieces that
+  do not touch (a forearm in front of the hip is its own piece, though it
+  overlaps the hip in the coronal projection);
 * :func:`crease` finds where a limb pressed against the body meets it: the
   surface turns back towards the scanner there (front and back profiles);
 * :func:`circle_centre` is the centre of a section's points, which, unlike
@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy import ndimage
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,33 +72,6 @@ def cut_slabs(points, spacing):
     order = np.argsort(slab, kind="stable")
     starts = np.searchsorted(slab[order], np.arange(int(slab.max(initial=0)) + 2))
     return Slabs(points, float(spacing), order, starts)
-
-
-def blobs(xy, cell):
-    """Label the pieces of one slab's points that do not touch.
-
-    Parameters
-    ----------
-    xy : (m, 2) float
-        The slab's points, horizontal coordinates, mm.
-    cell : float
-        Grid cell, mm (about twice the point spacing, so that a sparse scan's
-        ring stays whole); points in cells that touch (8-neighbours) are one
-        piece.
-
-    Returns
-    -------
-    (m,) int
-        Piece of every point, 0 .. p - 1, the pieces in no particular order.
-    """
-    if len(xy) == 0:
-        return np.zeros(0, dtype=np.int64)
-    low = xy.min(axis=0)
-    ij = np.floor((xy - low) / cell).astype(np.int64) + 1
-    grid = np.zeros(tuple(ij.max(axis=0) + 2), dtype=bool)
-    grid[ij[:, 0], ij[:, 1]] = True
-    labels, _ = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
-    return labels[ij[:, 0], ij[:, 1]] - 1
 
 
 def crease(
