@@ -226,6 +226,83 @@ def test_a_hip_below_the_trunk_is_placed_from_the_thighs(sample_parts):
         assert leg[2] - leg[3] < hip[1] < leg[2] + leg[3]
 
 
+def test_a_hand_against_the_pelvis_side_does_not_move_the_hip_forwards(sample_parts):
+    prepared, parts = sample_parts
+    h = prepared.stature
+    before, _ = joint_markers(parts, prepared.points)
+    hip = before[MARKER_NAMES.index("left_hip")]
+    # a forearm hanging forwards against the side of the hip: 600 points 150
+    # mm in front of the joint, at the pelvis' outer side
+    rng = np.random.default_rng(0)
+    side_x = np.quantile(parts.torso[:, 0], 0.98)
+    hand = np.column_stack(
+        [
+            rng.uniform(side_x - 30.0, side_x, 600),
+            rng.uniform(hip[1] - 200.0, hip[1] - 150.0, 600),
+            rng.uniform(hip[2] - 0.015 * h, hip[2] + 0.015 * h, 600),
+        ]
+    )
+    touched = dataclasses.replace(parts, torso=np.concatenate([parts.torso, hand]))
+    after, _ = joint_markers(touched, prepared.points)
+    for name in ("left_hip", "right_hip"):
+        i = MARKER_NAMES.index(name)
+        assert abs(after[i, 1] - before[i, 1]) < 2.0
+
+
+def _trunk_with_back(h, back, spacing=5.0):
+    """An elliptic trunk from 0.38 to 0.78 of stature whose back lies
+    ``back(z)`` mm behind the midline (its front 100 mm in front)."""
+    z = np.arange(0.38 * h, 0.78 * h, spacing / 2)
+    angle = np.linspace(0.0, 2 * np.pi, 160, endpoint=False)
+    zz, aa = np.meshgrid(z, angle)
+    depth = np.where(np.sin(aa) > 0, back(zz), 100.0)
+    return np.column_stack([150.0 * np.cos(aa).ravel(), (depth * np.sin(aa)).ravel(), zz.ravel()])
+
+
+def test_the_buttock_is_the_back_profiles_highest_point_below_the_small_of_the_back():
+    from geomark.solid.joints import BUTTOCK_RULE, HIP_HEIGHT, buttock_height, hip_height
+    from geomark.solid.parts import Parts
+
+    h = 1700.0
+
+    def parts_of(points, all_round=True):
+        return Parts(h, 0.0, 0.45 * h, 0.85 * h, all_round, {}, {}, np.empty((0, 3)), points)
+
+    for top in (0.50 * h, 0.54 * h):
+        # buttock bulge at ``top``, the small of the back at 0.63 H, the
+        # shoulder blades above (higher than the buttock)
+        def back(z, top=top):
+            bulge = 30 * np.exp(-(((z - top) / 40) ** 2))
+            return 120 + bulge + 60 * np.clip((z - 0.63 * h) / 200, 0, None)
+
+        points = _trunk_with_back(h, back)
+        parts = parts_of(points)
+        assert buttock_height(parts, points) == pytest.approx(top, abs=6.0)
+        expected = BUTTOCK_RULE[0] * h + BUTTOCK_RULE[1] * top + BUTTOCK_RULE[2]
+        assert hip_height(parts, points, 500.0) == pytest.approx(expected, abs=0.02 * h)
+        # a single view has no back to read: stature and the knees
+        one_view = parts_of(points, all_round=False)
+        assert hip_height(one_view, points, 500.0) == HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * 500.0
+    # a back that only slopes away upwards has no buttock
+    flat = _trunk_with_back(h, lambda z: 200.0 - 0.1 * z)
+    assert buttock_height(parts_of(flat), flat) is None
+
+
+def test_group_quantile_matches_numpy():
+    from geomark.solid.sections import group_quantile
+
+    rng = np.random.default_rng(3)
+    groups = rng.integers(0, 9, 400)
+    values = rng.normal(size=400)
+    got = group_quantile(groups, values, 11, 0.98, least=40)
+    for g in range(11):
+        mine = values[groups == g]
+        if len(mine) >= 40:
+            assert got[g] == pytest.approx(np.quantile(mine, 0.98), abs=1e-12)
+        else:
+            assert np.isnan(got[g])
+
+
 def test_no_legs_is_not_a_person():
     rng = np.random.default_rng(0)
     angle = rng.uniform(0, 2 * np.pi, 20_000)

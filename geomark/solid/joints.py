@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 
 from ..markers import MARKER_NAMES
 from .parts import centre_line
-from .sections import circle_centre, sphere_fit
+from .sections import circle_centre, group_quantile, sphere_fit
 
 #: Heights of the ankle and knee joint centres, fractions of stature.
 ANKLE_HEIGHT = 0.041
@@ -52,18 +52,28 @@ ANKLE_READ = 0.035
 #: not centred on the calf and the kneecap).
 KNEE_BACK = 0.3
 ANKLE_BACK = -0.25
-#: Hip joint centre: its height is HIP_HEIGHT[0] * stature + HIP_HEIGHT[1] *
-#: the knees' mean height. In ANSUR II's 6,068 adults trochanterion height
-#: is 0.2162 stature + 1.0598 lateral femoral epicondyle height (rms 20 mm,
-#: against 26 for stature alone); the joint centre lies 0.0021 of stature
-#: under it on the tune population (rms 25 mm there, against 29 for stature
-#: alone and 32 for the stature-and-crotch rule used before, the crotch
-#: being found too low where thighs touch). Its lateral place lies between
-#: the midline and the side of the pelvis, its depth between the pelvis'
-#: front (0) and back (1).
+#: Hip joint centre height, without a back to read: HIP_HEIGHT[0] * stature
+#: + HIP_HEIGHT[1] * the knees' mean height. In ANSUR II's 6,068 adults
+#: trochanterion height is 0.2162 stature + 1.0598 lateral femoral
+#: epicondyle height (rms 20 mm, against 26 for stature alone); the joint
+#: centre lies 0.0021 of stature under it on the tune population (rms 25 mm
+#: there, against 29 for stature alone and 32 for the stature-and-crotch
+#: rule used before, the crotch being found too low where thighs touch).
 HIP_HEIGHT = (0.2141, 1.0598)
-HIP_WIDTH = 0.40
-HIP_DEPTH = 0.33
+#: With the back seen, from the buttock's height - where it protrudes most,
+#: the maximum of the back profile between the crotch and the small of the
+#: back (the profile's minimum in LUMBAR_BAND, of stature). In ANSUR II
+#: trochanterion height is BUTTOCK_RULE[0] * stature + BUTTOCK_RULE[1] *
+#: buttock height + BUTTOCK_RULE[2] mm (rms 12.9 mm over 6,068 adults: the
+#: buttock is the surface cue of the hip); the joint centre lies
+#: HIP_UNDER_TROCHANTERION of stature under it (tune population).
+BUTTOCK_RULE = (0.110, 0.804, -6.1)
+LUMBAR_BAND = (0.56, 0.70)
+HIP_UNDER_TROCHANTERION = 0.0143
+HIP_WIDTH = 0.42
+#: The pelvis' depth is read within this share of its half width of the midline.
+PELVIS_CENTRAL = 0.6
+HIP_DEPTH = 0.31
 #: A single view sees only the pelvis' front; its depth is then this
 #: fraction of its width (median of the all-round tune scans: 0.63).
 PELVIS_DEPTH_PER_WIDTH = 0.63
@@ -135,9 +145,9 @@ def joint_markers(parts, points):
         leg = parts.legs[side]
         out[f"{name}_ankle"] = _leg_joint(leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK, h)
         out[f"{name}_knee"] = _leg_joint(leg, knee_height(leg, h), 0.0, KNEE_BACK, h)
-    knees = np.mean([out["left_knee"][2], out["right_knee"][2]])
+    hip_z = hip_height(parts, points, np.mean([out["left_knee"][2], out["right_knee"][2]]))
     for side, name in ((1, "left"), (-1, "right")):
-        out[f"{name}_hip"] = hip_centre(parts, side, HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * knees)
+        out[f"{name}_hip"] = hip_centre(parts, side, hip_z)
         shoulder, elbow, wrist, across_gap = arm_joints(parts, side, points)
         if across_gap:
             flags[f"{name}_wrist"].append("inferred")
@@ -157,6 +167,52 @@ def joint_markers(parts, points):
     return np.array([out[name] for name in MARKER_NAMES]), flags
 
 
+def hip_height(parts, points, knees):
+    """The hip joint centres' height: from the buttock where the back was
+    scanned, else from stature and the knees' mean height ``knees``."""
+    h = parts.stature
+    buttock = buttock_height(parts, points) if parts.all_round else None
+    if buttock is None:
+        return HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * knees
+    a, b, c = BUTTOCK_RULE
+    return a * h + b * buttock + c - HIP_UNDER_TROCHANTERION * h
+
+
+def buttock_height(parts, points, step=0.002, smooth=0.006):
+    """Height of the buttock's greatest backward protrusion, mm, or None.
+
+    The back profile is the 99th percentile of y (backwards) of the points
+    within a tenth of stature of the midline (between the arms), per
+    ``step`` of stature, smoothed over ``smooth``. Going up from the crotch
+    it rises to the buttock, falls to the small of the back and rises again
+    to the shoulder blades: the buttock is its highest point below the
+    small of the back (the lowest point in :data:`LUMBAR_BAND`). None when
+    the profile has no such maximum inside its range (a back not seen).
+    """
+    h = parts.stature
+    low = max(parts.crotch, 0.40 * h)
+    levels = np.arange(low, LUMBAR_BAND[1] * h, step * h)
+    near = np.abs(points[:, 0] - parts.midline) < 0.10 * h
+    near &= (points[:, 2] >= levels[0]) & (points[:, 2] < levels[-1] + step * h)
+    if len(levels) < 10 or near.sum() < 100:
+        return None
+    level = np.floor((points[near, 2] - levels[0]) / (step * h)).astype(int)
+    back = group_quantile(level, points[near, 1], len(levels), 0.99, least=5)
+    seen = np.isfinite(back)
+    if seen.sum() < 0.8 * len(levels):
+        return None
+    back = gaussian_filter1d(np.interp(levels, levels[seen], back[seen]), smooth / step)
+    lumbar_band = levels >= LUMBAR_BAND[0] * h
+    lumbar = levels[lumbar_band][np.argmin(back[lumbar_band])]
+    below = np.flatnonzero(levels < lumbar)
+    if len(below) < 3:
+        return None
+    top = below[np.argmax(back[below])]
+    if top in (below[0], below[-1]):
+        return None  # no maximum between the crotch and the small of the back
+    return float(levels[top] + step * h / 2)
+
+
 def hip_centre(parts, side, z):
     """A hip joint centre at height ``z`` from the pelvis' width and depth there."""
     h = parts.stature
@@ -164,8 +220,11 @@ def hip_centre(parts, side, z):
     if len(band) >= 10:
         mine = band[side * (band[:, 0] - parts.midline) >= 0]
         outer = np.quantile(side * (mine[:, 0] - parts.midline), 0.98) if len(mine) else 0.0
-        front, back = np.quantile(band[:, 1], [0.02, 0.98])
         width = np.subtract(*np.quantile(band[:, 0], [0.98, 0.02]))
+        # the belly's front and the buttocks lie in the pelvis' middle; its
+        # sides can carry a hand or forearm held against them
+        central = band[np.abs(band[:, 0] - parts.midline) < PELVIS_CENTRAL * width / 2]
+        front, back = np.quantile((central if len(central) >= 10 else band)[:, 1], [0.02, 0.98])
     else:
         # the joint's height falls below the crotch (a low pelvis, or thighs
         # that meet high): there the pelvis is the two thighs' sections

@@ -153,6 +153,24 @@ def group_range(groups, values):
     return low, high
 
 
+def group_quantile(groups, values, count, q, *, least=1):
+    """Per group (keys 0 .. ``count`` - 1): the ``q`` quantile of its
+    ``values`` (linear interpolation, as :func:`numpy.quantile`); nan for a
+    group with fewer than ``least`` values."""
+    order = np.lexsort((values, groups))
+    groups, values = groups[order], values[order]
+    starts = np.searchsorted(groups, np.arange(count + 1))
+    sizes = np.diff(starts)
+    out = np.full(count, np.nan)
+    full = sizes >= max(least, 1)
+    position = starts[:-1][full] + q * (sizes[full] - 1)
+    below = np.floor(position).astype(int)
+    above = np.minimum(below + 1, starts[1:][full] - 1)
+    t = position - below
+    out[full] = (1 - t) * values[below] + t * values[above]
+    return out
+
+
 def circle_centre(xy):
     """Centre and radius of the circle through a section's points
     (:func:`sphere_fit` in the plane); a section too flat to fit (fewer than
