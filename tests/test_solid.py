@@ -210,6 +210,20 @@ def test_thick_thighs_are_followed_up_to_where_they_meet():
         np.testing.assert_allclose(parts.legs[side][:, 1], side * 140.0, atol=5.0)
 
 
+def test_a_forearm_held_in_front_of_the_pelvis_is_an_arm_not_the_trunk():
+    # a bent forearm 25 mm in front of the belly, inside the hips' width:
+    # a piece of its own, wholly in front of the trunk
+    h = 1700.0
+    legs = [_tube((side * 110.0, 0.0), (70.0, 70.0), 0.0, 800.0) for side in (1, -1)]
+    trunk = _tube((0.0, 0.0), (180.0, 110.0), 800.0, 1400.0)
+    forearm = _tube((100.0, -170.0), (35.0, 35.0), 830.0, 1000.0)
+    parts = find_parts(np.concatenate(legs + [trunk, forearm]), h)
+    in_front = parts.torso[(parts.torso[:, 2] > 850.0) & (parts.torso[:, 2] < 980.0)]
+    assert in_front[:, 1].min() > -120.0
+    arm = parts.arms[1]
+    assert ((arm[:, 1] < -130.0) & (arm[:, 2] > 850.0) & (arm[:, 2] < 980.0)).sum() > 100
+
+
 def test_a_hip_below_the_trunk_is_placed_from_the_thighs(sample_parts):
     prepared, parts = sample_parts
     h = prepared.stature

@@ -336,10 +336,15 @@ def _split_trunk(pts, cell, midline, all_round, reach, stature):
     pieces = range(labels.max() + 1)
     # the trunk: every piece reaching over the midline (an all-round scan's
     # ring breaks under the arms into a front and a back arc), else the largest
-    over = [
+    across = [j for j in pieces if _spans(pts[labels == j, 0], midline)]
+    # near the crotch the thighs' tops may be apart, neither reaching over
+    # the midline; beside a trunk that does, a piece wholly in front of it
+    # or behind it is a forearm or hand held there, not the trunk
+    depth = _span(pts[np.isin(labels, across), 1]) if across else None
+    over = across + [
         j for j in pieces
-        if pts[labels == j, 0].min() <= midline <= pts[labels == j, 0].max()
-        or abs(pts[labels == j, 0].mean() - midline) < reach
+        if j not in across and abs(pts[labels == j, 0].mean() - midline) < reach
+        and (depth is None or _overlaps(_span(pts[labels == j, 1]), depth))
     ]  # fmt: skip
     trunk = np.isin(labels, over) if over else labels == np.argmax(np.bincount(labels))
     body = pts[trunk]
@@ -357,6 +362,19 @@ def _split_trunk(pts, cell, midline, all_round, reach, stature):
             body = body[~attached]
         beside[side] = mine
     return body, beside
+
+
+def _span(values):
+    return values.min(), values.max()
+
+
+def _spans(values, at):
+    low, high = _span(values)
+    return low <= at <= high
+
+
+def _overlaps(a, b):
+    return a[0] <= b[1] and b[0] <= a[1]
 
 
 def _round_limb(part, side, hand):
