@@ -28,6 +28,11 @@ median of its left/right midpoints, so one misplaced marker does not move it.
 ``same_leg``
     The knees (ankles) apart: two knees closer than a knee's width are on
     one leg.
+``forearm_backwards``
+    Each wrist no further behind its elbow than :data:`FOREARM_BACK` of
+    stature: an elbow extends only a few degrees past straight, and standing
+    people bend it forwards (on the synthetic populations the true wrist is
+    never more than 3 mm behind the elbow).
 
 Rules that read the body's surface (``points`` given):
 
@@ -156,6 +161,9 @@ SIDE_MARGIN = {"shoulder": 0.05, "elbow": 0.05, "wrist": 0.04, "hip": 0.025, "kn
 #: Least distance between the two knees (ankles): a knee's width is ~0.055 of
 #: stature, so two joint centres closer than this are on one leg.
 SAME_LEG_GAP = 0.035
+#: How far behind its elbow (of stature, y) a wrist may be; the margin is the
+#: error of a good estimate of the elbow's depth.
+FOREARM_BACK = 0.006
 #: A horizontal slice's points more than this apart (mm) start a new section.
 SECTION_GAP = 15.0
 #: How far (mm) outside a section's extent a joint may still be (skin noise,
@@ -489,8 +497,18 @@ def _below_shoulder_top(body):
     return [name for name, depth in body.shoulder_depths() if depth > SHOULDER_DEPTH[1]]
 
 
+def _forearm_backwards(body):
+    """Each wrist not behind its elbow: forearms point down or forwards."""
+    return [
+        f"{side}_wrist"
+        for side in ("left", "right")
+        if body.has(f"{side}_elbow", f"{side}_wrist")
+        and body[f"{side}_wrist"][1] - body[f"{side}_elbow"][1] > FOREARM_BACK * body.stature
+    ]
+
+
 MARKER_RULES = (_height, _segment_length, _segment_ratio, _symmetry, _side, _shoulder_level,
-                _same_leg)  # fmt: skip
+                _same_leg, _forearm_backwards)  # fmt: skip
 SURFACE_RULES = (
     _hip_outside_pelvis,
     _below_crotch,

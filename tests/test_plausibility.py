@@ -108,6 +108,15 @@ def test_a_raised_shoulder_fires_shoulder_level_on_that_shoulder():
     assert not flags["right_shoulder"]
 
 
+def test_a_wrist_behind_its_elbow_is_flagged_and_one_bent_forwards_is_not():
+    back = plausibility_flags(moved("right_wrist", [0, 60, 0]), stature=STATURE)
+    assert "implausible:forearm_backwards" in back["right_wrist"]
+    assert not any("forearm_backwards" in f for f in back["left_wrist"])
+    # a forearm bent 60 degrees forwards is how people stand
+    forwards = plausibility_flags(moved("left_wrist", [0, -200, 120]), stature=STATURE)
+    assert "implausible:forearm_backwards" not in forwards["left_wrist"]
+
+
 def test_a_shoulder_on_the_upper_arm_is_far_below_the_top_of_the_shoulder():
     # raised arm: the shoulder placed 120 mm down the arm, as real scans show
     points = body_points(PLAUSIBLE)

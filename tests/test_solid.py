@@ -482,6 +482,23 @@ def test_an_arm_too_short_to_follow_is_inferred_straight_below_the_shoulder(samp
     np.testing.assert_allclose(elbow[:2], shoulder[:2], atol=1e-9)
 
 
+def test_an_arm_seen_only_at_its_top_and_its_hand_has_an_inferred_elbow(sample_parts):
+    # a sparse single view: a few points on the top of the shoulder and a
+    # few on the hand far below, nothing between (report subject 56)
+    prepared, parts = sample_parts
+    h = prepared.stature
+    shoulder = joint_markers(parts, prepared.points)[0][MARKER_NAMES.index("left_shoulder")]
+    top = shoulder + np.column_stack([np.linspace(-100, 0, 30), np.zeros(30), np.full(30, 30.0)])
+    hand = shoulder + np.column_stack(
+        [np.linspace(-10, 40, 20), np.zeros(20), np.full(20, -0.3 * h)]
+    )
+    two_bits = dataclasses.replace(parts, arms={1: np.concatenate([top, hand]), -1: parts.arms[-1]})
+    markers, flags = joint_markers(two_bits, prepared.points)
+    assert FLAG_INFERRED in flags["left_elbow"] and FLAG_INFERRED in flags["left_wrist"]
+    elbow = markers[MARKER_NAMES.index("left_elbow")]
+    assert elbow[2] < shoulder[2] - 0.1 * h  # below the shoulder, not on its top
+
+
 def test_a_forearm_not_followed_gives_an_inferred_wrist_only(sample_parts):
     prepared, parts = sample_parts
     h = prepared.stature

@@ -149,8 +149,8 @@ def joint_markers(parts, points):
     for side, name in ((1, "left"), (-1, "right")):
         out[f"{name}_hip"] = hip_centre(parts, side, hip_z)
         shoulder, elbow, wrist, across_gap = arm_joints(parts, side, points)
-        if across_gap:
-            flags[f"{name}_wrist"].append("inferred")
+        for joint in across_gap:
+            flags[f"{name}_{joint}"].append("inferred")
         if elbow is None:
             # no arm to follow: hanging straight down from the shoulder
             elbow = shoulder - np.array([0.0, 0.0, UPPER_ARM * h])
@@ -158,7 +158,8 @@ def joint_markers(parts, points):
         if wrist is None:
             # no forearm followed (lost against the body): straight down
             wrist = elbow - np.array([0.0, 0.0, FOREARM * h])
-            flags[f"{name}_wrist"].append("inferred")
+            if "wrist" not in across_gap:
+                flags[f"{name}_wrist"].append("inferred")
         out.update({f"{name}_shoulder": shoulder, f"{name}_elbow": elbow, f"{name}_wrist": wrist})
     out["head"] = head_centre(parts)
     for name, point in out.items():
@@ -241,17 +242,18 @@ def hip_centre(parts, side, z):
 
 
 def arm_joints(parts, side, points):
-    """Shoulder, elbow and wrist of one arm, and whether the wrist was placed
-    across a gap in the forearm (a part of it not seen); elbow and wrist None
-    when the arm was not found, the wrist None when the forearm was not."""
+    """Shoulder, elbow and wrist of one arm, and which of the elbow and wrist
+    were placed across a gap in the arm (a part of it not seen: the upper arm
+    for both, the forearm for the wrist); elbow and wrist None when the arm
+    was not found, the wrist None when the forearm was not."""
     h = parts.stature
     shoulder = shoulder_centre(parts, side, points)
     cloud = parts.arms[side]
     if len(cloud) < 30:
-        return shoulder, None, None, False
+        return shoulder, None, None, ()
     line, along = centre_line(cloud)
     if len(line) < 6 or along[-1] < 0.2 * h:
-        return shoulder, None, None, False
+        return shoulder, None, None, ()
     radius = arm_radius(cloud, line)
     if not parts.all_round:
         # a single view sees the front half of the arm, its pixels evenly
@@ -260,7 +262,16 @@ def arm_joints(parts, side, points):
         back = np.array([0.0, np.pi / 4 * radius, 0.0])
         line, shoulder = line + back, shoulder + back
     hand_along = along[-1] - HAND * h
-    elbow, elbow_along = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
+    elbow, elbow_along, step = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
+    if step is None:
+        # no hand beyond the elbow (the arm seen ends in the forearm)
+        elbow, elbow_along, step = _at_distance(
+            line, along, shoulder, UPPER_ARM * h, 0.0, along[-1]
+        )
+    if step is None:
+        return shoulder, None, None, ()  # the arm seen ends short of its elbow
+    # an elbow placed across a gap in the arm seen (a sparse single view) was not seen
+    gaps = {"elbow", "wrist"} if step > FOREARM_GAP * h else set()
     # the elbow's section is centred by a circle fit (an arm against the trunk
     # loses its inner side to it), then moved back to the epicondyles
     elbow_joint = limb_centre(cloud, line, elbow, radius) + radius * np.array(
@@ -268,16 +279,20 @@ def arm_joints(parts, side, points):
     )
     beyond = along >= elbow_along
     if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
-        return shoulder, elbow_joint, None, False
-    wrist, wrist_along = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
+        return shoulder, elbow_joint, None, tuple(sorted(gaps))
+    wrist, wrist_along, _ = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
     forearm = line[(along >= elbow_along) & (along <= wrist_along)]
-    across_gap = len(forearm) > 1 and np.linalg.norm(np.diff(forearm, axis=0), axis=1).max() > (
-        FOREARM_GAP * h
-    )
+    if _largest_step(forearm) > FOREARM_GAP * h:
+        gaps.add("wrist")
     narrowest = wrist_section(along, section_radii(cloud, line), h)
     if narrowest is not None and abs(along[narrowest] - wrist_along) < WRIST_AGREE * h:
         wrist = (wrist + line[narrowest]) / 2
-    return shoulder, elbow_joint, wrist, across_gap
+    return shoulder, elbow_joint, wrist, tuple(sorted(gaps))
+
+
+def _largest_step(line):
+    """The longest step between consecutive points of a centre line, mm."""
+    return float(np.linalg.norm(np.diff(line, axis=0), axis=1).max()) if len(line) > 1 else 0.0
 
 
 def _by_line_point(cloud, line):
@@ -410,18 +425,20 @@ def _leg_joint(leg, z, above, back, h):
 
 def _at_distance(line, along, origin, distance, start, stop):
     """The first point of a centre line, between path lengths ``start`` and
-    ``stop``, ``distance`` mm from ``origin``, and its path length (the last
-    point of that stretch when none is so far)."""
+    ``stop``, ``distance`` mm from ``origin``; its path length; and the length
+    of the step of the line it was placed on (0 at a line point, None when no
+    point is so far: the last point of the stretch is returned)."""
     stretch = np.flatnonzero((along >= start) & (along <= stop))
     if not len(stretch):
         stretch = np.array([len(line) - 1])
     d = np.linalg.norm(line[stretch] - origin, axis=1)
     beyond = np.flatnonzero(d >= distance)
     if not len(beyond):
-        return line[stretch[-1]], along[stretch[-1]]
+        return line[stretch[-1]], along[stretch[-1]], None
     i = beyond[0]
     if i == 0:
-        return line[stretch[0]], along[stretch[0]]
+        return line[stretch[0]], along[stretch[0]], 0.0
     t = (distance - d[i - 1]) / (d[i] - d[i - 1])
     a, b = stretch[i - 1], stretch[i]
-    return line[a] + t * (line[b] - line[a]), along[a] + t * (along[b] - along[a])
+    step = float(np.linalg.norm(line[b] - line[a]))
+    return line[a] + t * (line[b] - line[a]), along[a] + t * (along[b] - along[a]), step
