@@ -378,6 +378,38 @@ def _tube_along(start, stop, radius, n, rng, *, arc=2 * np.pi):
     return start + t[:, None] * (stop - start) + ring
 
 
+def test_the_upper_arms_angle_from_its_centre_line_and_a_raised_arms_shoulder():
+    from geomark.solid.joints import upper_arm_angle
+
+    h, rng = 1700.0, np.random.default_rng(5)
+    for side in (1, -1):
+        for degrees in (5.0, 45.0):
+            a = np.radians(degrees)
+            top = np.array([side * 200.0, 0.0, 1400.0])
+            elbow = top + 300.0 * np.array([side * np.sin(a), 0.0, -np.cos(a)])
+            forearm = elbow + np.array([0.0, -250.0, -120.0])  # bent forwards
+            cloud = np.concatenate(
+                [
+                    _tube_along(top, elbow, 40.0, 3000, rng),
+                    _tube_along(elbow, forearm, 35.0, 2500, rng),
+                ]
+            )
+            line, along = centre_line(cloud, start=top)
+            assert upper_arm_angle(cloud, line, along, side, h) == pytest.approx(
+                np.sin(a), abs=0.06
+            )
+
+
+def test_a_raised_arm_brings_the_shoulder_nearer_the_midline(sample_parts):
+    from geomark.solid.joints import shoulder_centre
+
+    prepared, parts = sample_parts
+    for side in (1, -1):
+        hanging = shoulder_centre(parts, side, prepared.points, np.sin(np.radians(10.0)))
+        raised = shoulder_centre(parts, side, prepared.points, np.sin(np.radians(50.0)))
+        assert 0 < side * (hanging[0] - raised[0]) < 0.03 * prepared.stature
+
+
 def test_arm_radius_and_limb_centre_of_a_whole_and_a_front_half_tube():
     from geomark.solid.joints import arm_radius, limb_centre
 

@@ -51,7 +51,10 @@ ANKLE_READ = 0.035
 #: height by these fractions of its radius (the epicondyles and malleoli are
 #: not centred on the calf and the kneecap).
 KNEE_BACK = 0.3
-ANKLE_BACK = -0.25
+ANKLE_BACK = -0.33
+#: ... and, seen from the front only, this much further back (tune population:
+#: the single views' knees and ankles came out 7-9 mm in front, as on report).
+SINGLE_VIEW_LEG_BACK = 0.2
 #: Hip joint centre height, without a back to read: HIP_HEIGHT[0] * stature
 #: + HIP_HEIGHT[1] * the knees' mean height. In ANSUR II's 6,068 adults
 #: trochanterion height is 0.2162 stature + 1.0598 lateral femoral
@@ -117,6 +120,13 @@ FOREARM_GAP = 0.05
 SHOULDER_BAND = (0.81, 0.83)
 SHOULDER_LATERAL = (0.0535, 0.4447)
 SHOULDER_DROP = 0.0252
+#: An arm raised further than SHOULDER_ARM_ANGLE (degrees from the vertical)
+#: puts the joint SHOULDER_RAISED of stature nearer the midline than the
+#: breadth says, per unit of the sine of the upper arm's angle above that
+#: angle's (tune population: the shoulders' lateral error fell from 15.5 to
+#: 12 mm sd; a correction of their height too made the arm's joints worse).
+SHOULDER_ARM_ANGLE = 22.0
+SHOULDER_RAISED = 0.022
 #: The head marker (between the ears) from the head sphere's centre, of stature.
 HEAD_OFFSET = (0.0, 0.0, -0.008)
 
@@ -141,10 +151,15 @@ def joint_markers(parts, points):
     h = parts.stature
     out = dict.fromkeys(MARKER_NAMES, np.full(3, np.nan))
     flags = {name: [] for name in MARKER_NAMES}
+    # a single view's circle fits centre the front halves of the leg's
+    # sections, which are flatter than circles: the centres come out in front
+    view = 0.0 if parts.all_round else SINGLE_VIEW_LEG_BACK
     for side, name in ((1, "left"), (-1, "right")):
         leg = parts.legs[side]
-        out[f"{name}_ankle"] = _leg_joint(leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK, h)
-        out[f"{name}_knee"] = _leg_joint(leg, knee_height(leg, h), 0.0, KNEE_BACK, h)
+        out[f"{name}_ankle"] = _leg_joint(
+            leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK + view, h
+        )
+        out[f"{name}_knee"] = _leg_joint(leg, knee_height(leg, h), 0.0, KNEE_BACK + view, h)
     hip_z = hip_height(parts, points, np.mean([out["left_knee"][2], out["right_knee"][2]]))
     for side, name in ((1, "left"), (-1, "right")):
         out[f"{name}_hip"] = hip_centre(parts, side, hip_z)
@@ -247,13 +262,13 @@ def arm_joints(parts, side, points):
     for both, the forearm for the wrist); elbow and wrist None when the arm
     was not found, the wrist None when the forearm was not."""
     h = parts.stature
-    shoulder = shoulder_centre(parts, side, points)
     cloud = parts.arms[side]
     if len(cloud) < 30:
-        return shoulder, None, None, ()
+        return shoulder_centre(parts, side, points), None, None, ()
     line, along = centre_line(cloud)
     if len(line) < 6 or along[-1] < 0.2 * h:
-        return shoulder, None, None, ()
+        return shoulder_centre(parts, side, points), None, None, ()
+    shoulder = shoulder_centre(parts, side, points, upper_arm_angle(cloud, line, along, side, h))
     radius = arm_radius(cloud, line)
     if not parts.all_round:
         # a single view sees the front half of the arm, its pixels evenly
@@ -369,19 +384,40 @@ def arm_radius(cloud, line):
     return float(np.median(widths) / 2) if widths else 0.0
 
 
-def shoulder_centre(parts, side, points):
+def upper_arm_angle(cloud, line, along, side, h):
+    """Sine of the upper arm's angle from the vertical, outwards positive,
+    or None: the main direction of the arm's centre line from 0.04 to 0.16
+    of stature below the arm's top (on the first quarter of stature of the
+    line, so a bent forearm does not count)."""
+    top = cloud[:, 2].max()
+    near = (line[:, 2] < top - 0.04 * h) & (line[:, 2] > top - 0.16 * h) & (along < 0.25 * h)
+    if near.sum() < 3:
+        return None
+    stretch = line[near] - line[near].mean(axis=0)
+    u = np.linalg.svd(stretch, full_matrices=False)[2][0]
+    return float(side * u[0] * -np.sign(u[2])) if u[2] else None
+
+
+def shoulder_centre(parts, side, points, upper_arm_sin=None):
     """A shoulder joint centre from the breadth and the top of the shoulder.
 
     Its lateral place follows the shoulders' breadth just below the acromia
     (:data:`SHOULDER_BAND`); the acromion is the top of the shoulder just
-    lateral of it, and the joint lies :data:`SHOULDER_DROP` below that.
+    lateral of it, and the joint lies :data:`SHOULDER_DROP` below that. An
+    arm raised further than :data:`SHOULDER_ARM_ANGLE` (``upper_arm_sin``,
+    the sine of its angle from the vertical) carries the deltoid outwards,
+    so the breadth overstates the joint's distance from the midline: by
+    :data:`SHOULDER_RAISED` of stature per unit of sine.
     """
     h = parts.stature
     z = points[:, 2]
     band = points[(z > SHOULDER_BAND[0] * h) & (z < SHOULDER_BAND[1] * h)]
     outward = side * (band[:, 0] - parts.midline)
     breadth = np.quantile(outward[outward > 0], 0.99) if (outward > 0).sum() > 5 else 0.2 * h
-    lateral = SHOULDER_LATERAL[0] * h + SHOULDER_LATERAL[1] * breadth
+    raised = (
+        0.0 if upper_arm_sin is None else upper_arm_sin - np.sin(np.radians(SHOULDER_ARM_ANGLE))
+    )
+    lateral = SHOULDER_LATERAL[0] * h + SHOULDER_LATERAL[1] * breadth - SHOULDER_RAISED * raised * h
     top = points[(z > 0.7 * h) & (z < parts.neck)]
     near = np.abs(side * (top[:, 0] - parts.midline) - (lateral + 10.0)) < 10.0
     if not near.any():
