@@ -429,6 +429,10 @@ def crop_large_floor(points, *, units=None):
     inplane = _principal_extents(_every_kth(points[on_plane]))[:2]
     if on_plane.mean() < FLOOR_SHARE or inplane.min() < 0.5 * length:
         return points, 0
+    if np.ptp(distance[body]) < 0.5 * length:
+        # what stands on a floor rises from it by its height; a body lying
+        # along the plane is a single front view's own nearly flat front
+        return points, 0
     scale = UNIT_SCALE[check_units(units or detect_units(points[body]))]
     centre = points[body].mean(axis=0)
     offsets = points - centre

@@ -152,6 +152,21 @@ def test_person_on_a_large_floor_is_prepared(samples, stem):
     assert in_metres.stature == pytest.approx(prepared.stature, abs=1.0)
 
 
+def test_a_flat_front_view_is_not_taken_for_a_floor(samples):
+    # a single view of a flat body's front (a sample's, its depth squashed to
+    # 30 %): a fifth of its points within a few mm of one plane, as a floor's
+    # would be, but the body lies along that plane instead of rising from it
+    # (a synthetic flash view lost its feet and the top of its head to this)
+    from geomark.preprocess import crop_large_floor
+
+    points, _, _ = samples["subject_000"]
+    body = points[:: len(points) // 40_000]
+    front = body[body[:, 1] < np.median(body[:, 1])].copy()
+    front[:, 1] = (front[:, 1] - front[:, 1].min()) * 0.3
+    kept, removed = crop_large_floor(front)
+    assert removed == 0 and len(kept) == len(front)
+
+
 @pytest.mark.parametrize("tilt", [4.0, 15.0])
 def test_person_on_a_tilted_floor_is_prepared(samples, tilt):
     points, _, _ = samples["subject_001"]
