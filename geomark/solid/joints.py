@@ -123,10 +123,11 @@ SHOULDER_DROP = 0.0252
 #: An arm raised further than SHOULDER_ARM_ANGLE (degrees from the vertical)
 #: puts the joint SHOULDER_RAISED of stature nearer the midline than the
 #: breadth says, per unit of the sine of the upper arm's angle above that
-#: angle's (tune population: the shoulders' lateral error fell from 15.5 to
-#: 12 mm sd; a correction of their height too made the arm's joints worse).
+#: angle's (tune populations, 140 subjects: the shoulders' lateral error
+#: fell from 15.5 to 12 mm sd; correcting their height too made the arm's
+#: joints worse).
 SHOULDER_ARM_ANGLE = 22.0
-SHOULDER_RAISED = 0.022
+SHOULDER_RAISED = 0.015
 #: The head marker (between the ears) from the head sphere's centre, of stature.
 HEAD_OFFSET = (0.0, 0.0, -0.008)
 
