@@ -1,7 +1,8 @@
 """Benchmark: marker estimation end to end, stage by stage, against a baseline or by method.
 
 Targets per 250 k-point scan on one core of this machine: maier2011 median
-<= 0.35 s (issue 10), geomark <= 1 s (issue 11); peak memory <= 1 GB. The scans are the six
+<= 0.35 s (issue 10), geomark <= 1 s (issue 11), fit <= 15 s (issue 11, item
+5: ``--methods geomark,fit``); peak memory <= 1 GB. The scans are the six
 shipped samples
 (data_samples/*.ply, 172-261 k points; subject_002 stands on its platform),
 each estimated ``--repeats`` times with seeds 0, 1, ... Prints, for each scan,
@@ -52,7 +53,7 @@ import geomark  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = sorted((ROOT / "data_samples").glob("*.ply"))
-TARGETS = {"maier2011": 0.35, "geomark": 1.0}
+TARGETS = {"maier2011": 0.35, "geomark": 1.0, "fit": 15.0}
 
 
 def load_baseline(root):

@@ -443,3 +443,14 @@ register_method(
     {},
     description="the thesis' no-SOM variant: markers at proportional heights on the skeleton",
 )
+
+# last: geomark.fit subclasses MarkerEstimator too (torch and anny are imported
+# only when a fit runs)
+from .fit import Fit  # noqa: E402
+
+register_method(
+    "fit",
+    Fit,
+    {},
+    description="model fit: the anny body registered to the scan, markers off its landmarks (slow)",
+)

@@ -571,6 +571,72 @@ def _phenotype_weights(torch, model, phenotype):
     return weights
 
 
+#: The pose angles :func:`pose_angles` returns and :func:`_world_rotations`
+#: reads: per body (b,) tensors; the sided ones are (left, right) pairs.
+#: ``feet_half`` is half the ankle-centre distance in metres, the rest radians.
+POSE_ANGLES = (
+    "feet_half",
+    "abduction",
+    "flexion",
+    "elevation",
+    "protraction",
+    "yaw",
+    "head_tilt",
+    "head_turn",
+    "lean",
+)
+
+#: The sided pose angles (each a (left, right) pair of tensors).
+SIDED_ANGLES = ("abduction", "flexion", "elevation", "protraction")
+
+
+def pose_angles(poses, dtype=None):
+    """The pose angles of :data:`POSE_ANGLES` as tensors, from :class:`Pose` s.
+
+    :func:`posed_model` takes either a list of poses or this dict, whose
+    tensors may require gradients: the pose is then differentiable (the
+    model fit of :mod:`geomark.fit` optimises it).
+
+    Parameters
+    ----------
+    poses : list of Pose
+    dtype : torch dtype, optional
+        Default float64.
+
+    Returns
+    -------
+    dict of str to (b,) tensor, or to a (left, right) tuple of them
+        Radians, and metres for ``feet_half``. A side's ``protraction`` is
+        None when no pose protracts it (the rotation is then skipped, as it
+        always was).
+    """
+    torch = require("torch", "synth")
+    dtype = torch.float64 if dtype is None else dtype
+
+    def tensor(values):
+        return torch.tensor(values, dtype=dtype)
+
+    def radians(name, k=None):
+        return tensor(
+            [np.radians(getattr(p, name) if k is None else getattr(p, name)[k]) for p in poses]
+        )
+
+    return {
+        "feet_half": tensor([p.feet_apart / 2000.0 for p in poses]),
+        "abduction": tuple(radians("arm_abduction", k) for k in range(2)),
+        "flexion": tuple(radians("elbow_flexion", k) for k in range(2)),
+        "elevation": tuple(radians("shoulder_elevation", k) for k in range(2)),
+        "protraction": tuple(
+            radians("protraction", k) if any(p.protraction[k] for p in poses) else None
+            for k in range(2)
+        ),
+        "yaw": radians("yaw"),
+        "head_tilt": radians("head_tilt"),
+        "head_turn": radians("head_turn"),
+        "lean": radians("lean"),
+    }
+
+
 def _world_rotations(model, rest_heads, poses):
     """(b, bones, 3, 3) world rotation of every bone for the standing poses.
 
@@ -578,21 +644,25 @@ def _world_rotations(model, rest_heads, poses):
     their parents ('world-orient' kinematics), so a subtree given one rotation
     moves rigidly. The rotations are computed from the subject's own rest
     skeleton (anny's A-pose), so the pose angles hold for every body shape.
+    ``poses`` is a list of :class:`Pose` or a dict of :func:`pose_angles`
+    (differentiable in the angles).
     """
     torch = require("torch", "synth")
     roma = require("roma", "synth")
     labels = model.bone_labels
     index = labels.index
     b = rest_heads.shape[0]
-    if len(poses) == 1 and b > 1:
-        poses = list(poses) * b
-    if len(poses) != b:
-        raise InputError(f"expected one pose per body ({b}), got {len(poses)}")
     heads = rest_heads.detach()
     dtype = heads.dtype
+    if not isinstance(poses, dict):
+        if len(poses) == 1 and b > 1:
+            poses = list(poses) * b
+        if len(poses) != b:
+            raise InputError(f"expected one pose per body ({b}), got {len(poses)}")
+        poses = pose_angles(poses, dtype)
+    angles = _broadcast_angles(torch, poses, b)
     world = torch.eye(3, dtype=dtype).expand(b, len(labels), 3, 3).clone()
-    subtrees = _subtrees(model)
-    yaw = torch.tensor([np.radians(p.yaw) for p in poses], dtype=dtype)
+    subtrees = _subtree_indices(model)
     for side, sign in (("L", 1.0), ("R", -1.0)):
         k = 0 if side == "L" else 1
         # Legs: rotate each leg about the antero-posterior axis at the hip so
@@ -600,15 +670,13 @@ def _world_rotations(model, rest_heads, poses):
         # to stay flat on the floor.
         hip, ankle = heads[:, index(f"upperleg01.{side}")], heads[:, index(f"foot.{side}")]
         leg = ankle - hip
-        half = torch.tensor([p.feet_apart / 2000.0 for p in poses], dtype=dtype)
+        half = angles["feet_half"]
         length = torch.sqrt(leg[:, 0] ** 2 + leg[:, 2] ** 2)
         now = torch.atan2(sign * leg[:, 0], -leg[:, 2])
         target = torch.asin(torch.clamp((half - sign * hip[:, 0]) / length, -0.9, 0.9))
         leg_rot = _axis_angle(torch, roma, [0.0, 1.0, 0.0], sign * (now - target))
-        for bone in subtrees[f"upperleg01.{side}"]:
-            world[:, index(bone)] = leg_rot
-        for bone in subtrees[f"foot.{side}"]:
-            world[:, index(bone)] = torch.eye(3, dtype=dtype)
+        world[:, subtrees[f"upperleg01.{side}"]] = leg_rot[:, None]
+        world[:, subtrees[f"foot.{side}"]] = torch.eye(3, dtype=dtype)
         # Arms: straighten the elbow, bring the arm to its abduction angle in
         # the coronal plane, keep the epicondyle axis medio-lateral (humerus in
         # neutral rotation) and turn the forearm so the thumb points forward:
@@ -618,8 +686,8 @@ def _world_rotations(model, rest_heads, poses):
         wrist = heads[:, index(f"wrist.{side}")]
         upper = _unit(torch, elbow - shoulder)
         fore = _unit(torch, wrist - elbow)
-        abduction = torch.tensor([np.radians(p.arm_abduction[k]) for p in poses], dtype=dtype)
-        flexion = torch.tensor([np.radians(p.elbow_flexion[k]) for p in poses], dtype=dtype)
+        abduction = angles["abduction"][k]
+        flexion = angles["flexion"][k]
         target = torch.stack(
             [sign * torch.sin(abduction), torch.zeros_like(abduction), -torch.cos(abduction)], -1
         )
@@ -640,38 +708,57 @@ def _world_rotations(model, rest_heads, poses):
         fore_axis = (fore_rot @ fore[..., None])[..., 0]
         pronate = _twist_to(torch, roma, fore_axis, thumb_now, forward)
         half_pronate = roma.rotmat_to_rotvec(pronate) / 2
-        for bone in subtrees[f"upperarm01.{side}"]:
-            world[:, index(bone)] = arm_rot
-        for bone in subtrees[f"lowerarm01.{side}"]:
-            world[:, index(bone)] = roma.rotvec_to_rotmat(half_pronate) @ fore_rot
-        for bone in subtrees[f"lowerarm02.{side}"]:
-            world[:, index(bone)] = pronate @ fore_rot
+        world[:, subtrees[f"upperarm01.{side}"]] = arm_rot[:, None]
+        half_rot = roma.rotvec_to_rotmat(half_pronate) @ fore_rot
+        world[:, subtrees[f"lowerarm01.{side}"]] = half_rot[:, None]
+        world[:, subtrees[f"lowerarm02.{side}"]] = (pronate @ fore_rot)[:, None]
         # Shrug: the clavicle turns up about its medial end; the arm bones keep
         # their world orientation, so the arm moves up without turning.
-        elevation = torch.tensor([np.radians(p.shoulder_elevation[k]) for p in poses], dtype=dtype)
+        elevation = angles["elevation"][k]
         shrug = _axis_angle(torch, roma, [0.0, 1.0, 0.0], -sign * elevation)
-        if any(p.protraction[k] for p in poses):
+        if angles["protraction"][k] is not None:
             # protraction: the lateral end of the clavicle comes forwards (−y)
-            angle = torch.tensor([np.radians(p.protraction[k]) for p in poses], dtype=dtype)
+            angle = angles["protraction"][k]
             shrug = shrug @ _axis_angle(torch, roma, [0.0, 0.0, 1.0], -sign * angle)
-        for bone in (f"clavicle.{side}", f"shoulder01.{side}"):
-            world[:, index(bone)] = shrug
+        world[:, [index(f"clavicle.{side}"), index(f"shoulder01.{side}")]] = shrug[:, None]
 
     # Head: tilt (about the antero-posterior axis) then turn, rigidly about
     # the neck's base; then the lean turns everything above the pelvis.
-    def angles(name):
-        return torch.tensor([np.radians(getattr(p, name)) for p in poses], dtype=dtype)
-
-    head_rot = _axis_angle(torch, roma, [0.0, 0.0, 1.0], angles("head_turn")) @ _axis_angle(
-        torch, roma, [0.0, 1.0, 0.0], angles("head_tilt")
+    head_rot = _axis_angle(torch, roma, [0.0, 0.0, 1.0], angles["head_turn"]) @ _axis_angle(
+        torch, roma, [0.0, 1.0, 0.0], angles["head_tilt"]
     )
-    for bone in subtrees["neck02"]:
-        world[:, index(bone)] = head_rot
-    lean_rot = _axis_angle(torch, roma, [0.0, 1.0, 0.0], angles("lean"))
-    for bone in subtrees["spine05"]:
-        world[:, index(bone)] = lean_rot @ world[:, index(bone)]
-    yaw_rot = _axis_angle(torch, roma, [0.0, 0.0, 1.0], yaw)
+    world[:, subtrees["neck02"]] = head_rot[:, None]
+    lean_rot = _axis_angle(torch, roma, [0.0, 1.0, 0.0], angles["lean"])
+    upper_body = subtrees["spine05"]
+    world[:, upper_body] = lean_rot[:, None] @ world[:, upper_body]
+    yaw_rot = _axis_angle(torch, roma, [0.0, 0.0, 1.0], angles["yaw"])
     return yaw_rot[:, None] @ world
+
+
+def _broadcast_angles(torch, angles, b):
+    """The angles of a :func:`pose_angles` dict, each (b,) (one shared pose is repeated)."""
+    missing = [name for name in POSE_ANGLES if name not in angles]
+    if missing:
+        raise InputError(f"expected pose angles {POSE_ANGLES}, got {sorted(angles)}")
+
+    def grow(value):
+        if value is None:
+            return None
+        value = torch.as_tensor(value)
+        if value.ndim != 1 or value.shape[0] not in (1, b):
+            raise InputError(f"expected pose angles of shape ({b},), got {tuple(value.shape)}")
+        return value.expand(b)
+
+    return {
+        name: tuple(grow(v) for v in angles[name]) if name in SIDED_ANGLES else grow(angles[name])
+        for name in POSE_ANGLES
+    }
+
+
+def _subtree_indices(model):
+    """dict of bone label to the bone indices of its subtree (itself first)."""
+    index = model.bone_labels.index
+    return {label: [index(m) for m in members] for label, members in _subtrees(model).items()}
 
 
 @functools.lru_cache(maxsize=4)
