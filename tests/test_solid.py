@@ -531,6 +531,21 @@ def test_an_arm_seen_only_at_its_top_and_its_hand_has_an_inferred_elbow(sample_p
     assert elbow[2] < shoulder[2] - 0.1 * h  # below the shoulder, not on its top
 
 
+def test_stray_returns_above_an_arm_do_not_start_its_centre_line(sample_parts):
+    prepared, parts = sample_parts
+    before, _ = joint_markers(parts, prepared.points)
+    arm = parts.arms[1]
+    top = arm[np.argmax(arm[:, 2])]
+    # three returns above the arm's top, 150 mm in towards the midline and
+    # 250 mm behind it: further from the shoulder than the elbow is
+    strays = top + np.array([[-150.0, 250.0, 40.0], [-152.0, 252.0, 41.0], [-149.0, 249.0, 39.0]])
+    stray = dataclasses.replace(parts, arms={1: np.concatenate([strays, arm]), -1: parts.arms[-1]})
+    after, _ = joint_markers(stray, prepared.points)
+    for joint in ("elbow", "wrist"):
+        i = MARKER_NAMES.index(f"left_{joint}")
+        assert np.linalg.norm(after[i] - before[i]) < 1.0
+
+
 def test_a_forearm_not_followed_gives_an_inferred_wrist_only(sample_parts):
     prepared, parts = sample_parts
     h = prepared.stature

@@ -30,6 +30,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 
 from ..markers import MARKER_NAMES
+from ..preprocess import connected_pieces
 from .parts import centre_line
 from .sections import circle_centre, group_quantile, sphere_fit
 
@@ -111,6 +112,11 @@ FOREARM = 0.179
 #: middle of the forearm removed, every one more than 100 mm off among them.
 FOREARM_SEEN = 0.8
 FOREARM_GAP = 0.05
+#: Pieces of an arm (on a grid of STRAY_CELL mm) holding less than
+#: STRAY_SHARE of its points are stray returns, not arm: one above the arm
+#: would start its centre line.
+STRAY_CELL = 25.0
+STRAY_SHARE = 0.01
 #: The shoulder joint centre lies SHOULDER_LATERAL[0] * stature +
 #: SHOULDER_LATERAL[1] * (the shoulders' half breadth in SHOULDER_BAND, of
 #: stature) from the midline, and SHOULDER_DROP * stature under the top of
@@ -263,7 +269,7 @@ def arm_joints(parts, side, points):
     for both, the forearm for the wrist); elbow and wrist None when the arm
     was not found, the wrist None when the forearm was not."""
     h = parts.stature
-    cloud = parts.arms[side]
+    cloud = without_strays(parts.arms[side])
     if len(cloud) < 30:
         return shoulder_centre(parts, side, points), None, None, ()
     line, along = centre_line(cloud)
@@ -304,6 +310,17 @@ def arm_joints(parts, side, points):
     if narrowest is not None and abs(along[narrowest] - wrist_along) < WRIST_AGREE * h:
         wrist = (wrist + line[narrowest]) / 2
     return shoulder, elbow_joint, wrist, tuple(sorted(gaps))
+
+
+def without_strays(cloud, cell=STRAY_CELL):
+    """A part's points without those in tiny pieces of their own (stray
+    returns by the skin that survived preprocessing): pieces, on a 3-D grid
+    of ``cell`` mm, holding fewer than :data:`STRAY_SHARE` of the points."""
+    if len(cloud) < 30:
+        return cloud
+    labels = connected_pieces(cloud, cell)
+    sizes = np.bincount(labels)
+    return cloud[sizes[labels] >= max(STRAY_SHARE * len(cloud), 3)]
 
 
 def _largest_step(line):
