@@ -115,10 +115,11 @@ def test_lift_markers_back_to_the_input_frame_with_flags():
     np.testing.assert_allclose(to_normalised(lifted, frame)[:, 0], markers2d[:, 0], atol=1e-9)
     assert flags["left_wrist"] == [FLAG_OUTSIDE_HULL, FLAG_DEPTH_FALLBACK]
     assert flags["head"] == [] and flags["right_wrist"] == []
-    # the unmeasured wrist takes the depth of its measured twin
+    # the unmeasured wrist takes the depth of its measured twin (to the
+    # round-off of the two frame changes, which differ with the points' x and z)
     depth = to_normalised(lifted, frame, with_depth=True)[:, 2]
     i, j = MARKER_NAMES.index("left_wrist"), MARKER_NAMES.index("right_wrist")
-    assert depth[i] == depth[j]
+    assert depth[i] == pytest.approx(depth[j], rel=0, abs=1e-12)
 
 
 @pytest.mark.parametrize(
