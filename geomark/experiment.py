@@ -327,6 +327,7 @@ def _one(job):
             "name": name,
             "markers": markers.to_array().tolist(),
             "flags": markers.flags,
+            "uncertainty": markers.uncertainty,
             "frame": markers.to_dict()["frame"],
             "units": markers.units,
             "runs": mc.runs.tolist(),
@@ -382,9 +383,11 @@ def _load(path):
 
 
 def _marker_set(record, markers, method):
+    # records written before the radii were kept have none
     return MarkerSet.from_array(
         markers, flags=record["flags"], units=record["units"], method=method,
         scan=record["name"], frame=record["frame"],
+        uncertainty=record.get("uncertainty") or {},
     )  # fmt: skip
 
 
@@ -558,18 +561,24 @@ def write_report(subjects, results, summary, out_dir):
     paths["html"].write_text(_html(sections, figures, out_dir), encoding="utf-8")
     with open(paths["csv"], "w", encoding="utf-8", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["method", "scan", "marker", "x", "y", "z", "units", "error_mm", "flags"])
+        writer.writerow(
+            ["method", "scan", "marker", "x", "y", "z", "units", "error_mm", "r68", "flags"]
+        )
         for method, records in results.items():
             for subject, record in zip(subjects, records):
                 if "error" in record:
-                    writer.writerow([method, subject.name, "", "", "", "", "", "", record["error"]])
+                    writer.writerow(
+                        [method, subject.name, "", "", "", "", "", "", "", record["error"]]
+                    )
                     continue
                 estimate = _marker_set(record, record["markers"], method)
                 errors = marker_errors(estimate, subject.truth)
+                radii = estimate.uncertainty
                 for name, xyz, error in zip(MARKER_NAMES, record["markers"], errors):
+                    radius = f"{radii[name]:.3f}" if name in radii else ""
                     writer.writerow(
                         [method, subject.name, name, *(f"{v:.3f}" for v in xyz),
-                         record["units"], f"{error:.2f}", ";".join(record["flags"][name])]
+                         record["units"], f"{error:.2f}", radius, ";".join(record["flags"][name])]
                     )  # fmt: skip
     paths["json"].write_text(json.dumps(to_jsonable(summary), indent=1), encoding="utf-8")
     return paths

@@ -86,6 +86,7 @@ def test_the_estimate_is_the_monte_carlos_own(experiment):
     np.testing.assert_array_equal(record["markers"], mc.estimate.to_array())
     np.testing.assert_array_equal(record["runs"], mc.runs)
     assert record["flags"] == mc.estimate.flags and record["source"] == mc.source
+    assert record["uncertainty"] == mc.estimate.uncertainty and record["uncertainty"]
     own = estimate_markers(scan, method="maier2011", rng=int(mc.seeds[0]))
     np.testing.assert_allclose(record["markers"], own.to_array(), rtol=0, atol=1e-9)
 
@@ -209,6 +210,10 @@ def test_report_files_hold_the_tables_and_figures(experiment, tmp_path):
         rows = list(csv.DictReader(f))
     assert len(rows) == 18 * 13 + 1
     errors = [float(r["error_mm"]) for r in rows if r["marker"]]
+    # each marker's 68 % radius, in the markers' units, as the estimate gave it
+    first = results["maier2011"][0]
+    radii = {r["marker"]: float(r["r68"]) for r in rows if r["scan"] == subjects[0].name}
+    assert radii == pytest.approx(first["uncertainty"], abs=1e-3)
     mean = next(r for r in summary["methods"]["maier2011"]["errors"] if r["name"] == "all")
     assert np.mean(errors) == pytest.approx(mean["mean"], abs=0.01)
     assert json.loads(paths["json"].read_text())["ansur"]["lda"]["n"] == 6068
