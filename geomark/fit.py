@@ -43,6 +43,7 @@ from ._validation import check_positive_int, check_rng
 from .errors import GeomarkError, InputError, require
 from .estimate import MarkerEstimator, _Clock
 from .markers import MARKER_NAMES
+from .solid.parts import TRUNK_BAND, seen_all_round
 
 #: Bounds of the fitted phenotype values (anny's ``age`` 0.76–0.84 spans the
 #: adults of ANSUR II: 0.77 is 18 years, 0.83 is 64).
@@ -369,26 +370,16 @@ def fit_body(points, start=None, *, stature, n_points=3000, n_body=1500, max_ite
 def is_front_view(points, stature):
     """Whether a prepared scan sees the body from the front only (a flash LADAR view).
 
-    In horizontal 20 mm cells of the trunk's coronal extent, a whole-body
-    scan has a front and a back surface (points more than 80 mm apart front
-    to back); a single front view has one.
+    The geomark method's own test (:func:`geomark.solid.parts.seen_all_round`)
+    on the trunk in :data:`~geomark.solid.parts.TRUNK_BAND`: round its
+    midline a whole-body scan has a front and a back surface, a single front
+    view only the front.
     """
     z = points[:, 2]
-    trunk = points[(z > 0.45 * stature) & (z < 0.65 * stature)]
-    if len(trunk) < 50:
+    band = points[(z > TRUNK_BAND[0] * stature) & (z < TRUNK_BAND[1] * stature)]
+    if not len(band):
         return False
-    centre = np.median(trunk[:, 0])
-    trunk = trunk[np.abs(trunk[:, 0] - centre) < 100.0]
-    if len(trunk) < 50:
-        return False
-    cells = np.floor(trunk[:, [0, 2]] / 20.0).astype(np.int64)
-    _, inverse = np.unique(cells, axis=0, return_inverse=True)
-    inverse = inverse.ravel()
-    lo = np.full(inverse.max() + 1, np.inf)
-    hi = np.full(inverse.max() + 1, -np.inf)
-    np.minimum.at(lo, inverse, trunk[:, 1])
-    np.maximum.at(hi, inverse, trunk[:, 1])
-    return bool(np.mean(hi - lo > 80.0) < 0.3)
+    return not seen_all_round(band, float(np.median(band[:, 0])), stature)
 
 
 @functools.lru_cache(maxsize=1)

@@ -30,6 +30,8 @@ LEG_START = 0.06
 #: Where the legs meet above this height, it is the crotch; lower down they
 #: only touch (knees together) and are split between their centres.
 MIN_CROTCH = 0.38
+#: The trunk's midline and whether its back was seen are read in this band of stature.
+TRUNK_BAND = (0.55, 0.75)
 #: The neck is the narrowest slab of the trunk in this band of stature.
 NECK_BAND = (0.79, 0.93)
 #: An arm's horizontal section is at most this wide (of stature): wider
@@ -115,7 +117,7 @@ def find_parts(points, stature, *, point_spacing=None):
     # and coarser cells for its slabs to hold whole rings
     cell = float(np.clip(2.5 * point_spacing, 8.0, 30.0))
     slabs = cut_slabs(points, max(SLAB * stature, 2.5 * point_spacing))
-    trunk_band = slabs.between(0.55 * stature, 0.75 * stature)
+    trunk_band = slabs.between(TRUNK_BAND[0] * stature, TRUNK_BAND[1] * stature)
     midline = float(np.median(trunk_band[:, 0])) if len(trunk_band) else 0.0
     all_round = seen_all_round(trunk_band, midline, stature)
     legs, crotch, loose = _follow_legs(slabs, stature, cell, midline, all_round)
@@ -333,20 +335,21 @@ def _crease_scale(cell):
 def _split_trunk(pts, cell, midline, all_round, reach, stature):
     """One slab above the crotch: the trunk's points, and per side what is beside it."""
     labels = connected_pieces(pts[:, :2], cell)
-    pieces = range(labels.max() + 1)
+    sizes = np.bincount(labels)
+    x_low, x_high = group_range(labels, pts[:, 0])
+    y_low, y_high = group_range(labels, pts[:, 1])
+    x_mean = np.bincount(labels, weights=pts[:, 0]) / sizes
     # the trunk: every piece reaching over the midline (an all-round scan's
     # ring breaks under the arms into a front and a back arc), else the largest
-    across = [j for j in pieces if _spans(pts[labels == j, 0], midline)]
+    across = (x_low <= midline) & (midline <= x_high)
     # near the crotch the thighs' tops may be apart, neither reaching over
     # the midline; beside a trunk that does, a piece wholly in front of it
     # or behind it is a forearm or hand held there, not the trunk
-    depth = _span(pts[np.isin(labels, across), 1]) if across else None
-    over = across + [
-        j for j in pieces
-        if j not in across and abs(pts[labels == j, 0].mean() - midline) < reach
-        and (depth is None or _overlaps(_span(pts[labels == j, 1]), depth))
-    ]  # fmt: skip
-    trunk = np.isin(labels, over) if over else labels == np.argmax(np.bincount(labels))
+    near = ~across & (np.abs(x_mean - midline) < reach)
+    if across.any():
+        near &= (y_low <= y_high[across].max()) & (y_high >= y_low[across].min())
+    over = np.flatnonzero(across | near)
+    trunk = np.isin(labels, over) if len(over) else labels == np.argmax(sizes)
     body = pts[trunk]
     others = pts[~trunk]
     limb = (40.0, MAX_LIMB_WIDTH * stature)
@@ -362,19 +365,6 @@ def _split_trunk(pts, cell, midline, all_round, reach, stature):
             body = body[~attached]
         beside[side] = mine
     return body, beside
-
-
-def _span(values):
-    return values.min(), values.max()
-
-
-def _spans(values, at):
-    low, high = _span(values)
-    return low <= at <= high
-
-
-def _overlaps(a, b):
-    return a[0] <= b[1] and b[0] <= a[1]
 
 
 def _round_limb(part, side, hand):

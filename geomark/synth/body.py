@@ -757,31 +757,33 @@ def _broadcast_angles(torch, angles, b):
 
 def _subtree_indices(model):
     """dict of bone label to the bone indices of its subtree (itself first)."""
-    index = model.bone_labels.index
-    return {label: [index(m) for m in members] for label, members in _subtrees(model).items()}
+    members = _subtree_members(tuple(int(p) for p in model.bone_parents))
+    return {label: list(m) for label, m in zip(model.bone_labels, members)}
 
 
 @functools.lru_cache(maxsize=4)
-def _subtree_cache(parents):
+def _subtree_members(parents):
+    """Per bone (index), the indices of its subtree, itself first, depth first;
+    cached, as every pose of the model fit asks for them."""
     children = {i: [] for i in range(len(parents))}
     for child, parent in enumerate(parents):
         if child > 0:
             children[parent].append(child)
-    return children
-
-
-def _subtrees(model):
-    labels = model.bone_labels
-    children = _subtree_cache(tuple(int(p) for p in model.bone_parents))
-    out = {}
-    for i, label in enumerate(labels):
+    out = []
+    for i in range(len(parents)):
         stack, members = [i], []
         while stack:
             j = stack.pop()
-            members.append(labels[j])
+            members.append(j)
             stack.extend(children[j])
-        out[label] = members
-    return out
+        out.append(tuple(members))
+    return tuple(out)
+
+
+def _subtrees(model):
+    """dict of bone label to the labels of its subtree (itself first)."""
+    labels = model.bone_labels
+    return {label: [labels[j] for j in m] for label, m in _subtree_indices(model).items()}
 
 
 def _unit(torch, v):
