@@ -442,10 +442,9 @@ class _FitModel:
         it (at most 9, ~2.5 on average: a sparse product rather than a
         dense sum over all 104), and rows of ``x`` that share their shape share one blend.
         """
-        from .synth.body import _world_rotations, blend_coefficients
+        from .synth.body import blend_coefficients, bone_transforms
 
         torch = self.torch
-        kinematics = require("anny.utils.kinematics", "synth")
         model = self.model
         x = torch.as_tensor(np.atleast_2d(x), dtype=torch.float64)
         phen, local = self.shape(x)
@@ -460,20 +459,7 @@ class _FitModel:
         # (v·3, k) · (k, u): one matrix product per distinct shape row
         offsets = (shapes.reshape(-1, shapes.shape[-1]) @ unique.T).reshape(len(template), 3, -1)
         rest = (template[None] + offsets.permute(2, 0, 1))[which]
-        rest_heads = model.template_bone_heads[None] + torch.einsum(
-            "bk,kji->bji", coeffs, model.bone_heads_blendshapes
-        )
-        eye = torch.eye(4, dtype=rest_heads.dtype)
-        rest_poses = eye.expand(rest_heads.shape[:2] + (4, 4)).clone()
-        rest_poses[..., :3, 3] = rest_heads
-        delta = rest_poses.clone()
-        delta[..., :3, :3] = _world_rotations(model, rest_heads, self.angles(x))
-        transforms, _ = kinematics.forward_kinematic(
-            (model.kinematic_chain_levels, model.kinematic_chain_indices),
-            rest_poses,
-            delta,
-            "world-orient",
-        )
+        transforms, _ = bone_transforms(model, coeffs, self.angles(x))
         # skinning as one sparse product: (vertices × bones) · (bones × rows·12),
         # then each vertex' blended [A | t] applied in (vertex, row) order
         # (the permuted (row, vertex) layout is several times slower)

@@ -38,7 +38,7 @@ from geomark.synth.body import (
 from geomark.synth.yardstick import population_spec
 
 #: Few iterations keep the module fast; the full fit (the preset) is measured
-#: in benchmarks/bench_fit.py and docs/fit.md.
+#: by benchmarks/bench_estimate.py --methods geomark,fit and in docs/fit.md.
 QUICK = {"max_iter": 20, "n_points": 1500, "n_body": 800}
 
 
@@ -203,6 +203,26 @@ def test_pose_angles_give_the_vertices_of_the_poses():
         both = posed_model(model, phen.expand(2, -1), local.expand(2, -1), pose_angles(POSES))
         one = posed_model(model, phen, local, [POSES[1]])
         assert torch.equal(both["vertices"][1], one["vertices"][0])
+
+
+def test_the_fits_forward_pass_is_posed_models():
+    # the fit's own forward pass (sparse skinning, one blend per shape)
+    # against the reference one, for two parameter rows and a vertex subset
+    from geomark.fit import _fit_model
+
+    model = _fit_model(body_model())
+    rng = np.random.default_rng(4)
+    x = rng.normal(0.0, 0.3, (2, model.n_params))
+    x[:, model.shift_at :] = [[0.01, -0.02, 0.9], [0.0, 0.03, 0.95]]
+    subset = np.arange(0, model.n_vertices, 11)
+    with torch.no_grad(), one_torch_thread():
+        xt = torch.as_tensor(x)
+        phen, local = model.shape(xt)
+        reference = posed_model(model.model, phen, local, model.angles(xt))["vertices"].numpy()
+    expected = reference * 1000.0 + x[:, None, model.shift_at :] * 1000.0
+    with torch.no_grad(), one_torch_thread():
+        np.testing.assert_allclose(model.vertices(x), expected, atol=1e-6)
+        np.testing.assert_allclose(model.vertices(x, subset), expected[:, subset], atol=1e-6)
 
 
 def test_pose_is_differentiable():

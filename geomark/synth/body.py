@@ -479,7 +479,6 @@ def posed_model(model, phenotype, local_changes, poses, *, vertex_subset=None):
         ``rest_vertices`` (b, v, 3) unposed (all vertices) when no subset.
     """
     torch = require("torch", "synth")
-    kinematics = require("anny.utils.kinematics", "synth")
     coeffs = blend_coefficients(model, phenotype, local_changes)
     if vertex_subset is None:
         rest = model.get_rest_vertices(coeffs)
@@ -488,24 +487,7 @@ def posed_model(model, phenotype, local_changes, poses, *, vertex_subset=None):
         rest = model.template_vertices[idx] + torch.einsum(
             "bk,kvi->bvi", coeffs, model.blendshapes[:, idx]
         )
-    rest_heads = model.template_bone_heads[None] + torch.einsum(
-        "bk,kji->bji", coeffs, model.bone_heads_blendshapes
-    )
-    # With 'world-orient' kinematics the skinning transforms are [G | t]: G is
-    # the world rotation we give each bone and the rest bone orientations
-    # cancel out, so they are left as identity (and need no gradient).
-    eye = torch.eye(4, dtype=rest_heads.dtype)
-    rest_poses = eye.expand(rest_heads.shape[:2] + (4, 4)).clone()
-    rest_poses[..., :3, 3] = rest_heads
-    world = _world_rotations(model, rest_heads, poses)
-    delta = rest_poses.clone()
-    delta[..., :3, :3] = world
-    transforms, bone_poses = kinematics.forward_kinematic(
-        (model.kinematic_chain_levels, model.kinematic_chain_indices),
-        rest_poses,
-        delta,
-        "world-orient",
-    )
+    transforms, bone_poses = bone_transforms(model, coeffs, poses)
     weights = model.dense_vertex_bone_weights
     if vertex_subset is not None:
         weights = weights[idx]
@@ -515,6 +497,33 @@ def posed_model(model, phenotype, local_changes, poses, *, vertex_subset=None):
     if vertex_subset is None:
         out["rest_vertices"] = rest
     return out
+
+
+def bone_transforms(model, coeffs, poses):
+    """Skinning transforms (b, bones, 4, 4) and posed bone frames of bodies.
+
+    ``coeffs`` are their blend coefficients (:func:`blend_coefficients`),
+    ``poses`` a list of :class:`Pose` or a :func:`pose_angles` dict.
+    """
+    torch = require("torch", "synth")
+    kinematics = require("anny.utils.kinematics", "synth")
+    rest_heads = model.template_bone_heads[None] + torch.einsum(
+        "bk,kji->bji", coeffs, model.bone_heads_blendshapes
+    )
+    # With 'world-orient' kinematics the skinning transforms are [G | t]: G is
+    # the world rotation we give each bone and the rest bone orientations
+    # cancel out, so they are left as identity (and need no gradient).
+    eye = torch.eye(4, dtype=rest_heads.dtype)
+    rest_poses = eye.expand(rest_heads.shape[:2] + (4, 4)).clone()
+    rest_poses[..., :3, 3] = rest_heads
+    delta = rest_poses.clone()
+    delta[..., :3, :3] = _world_rotations(model, rest_heads, poses)
+    return kinematics.forward_kinematic(
+        (model.kinematic_chain_levels, model.kinematic_chain_indices),
+        rest_poses,
+        delta,
+        "world-orient",
+    )
 
 
 def blend_coefficients(model, phenotype, local_changes):
