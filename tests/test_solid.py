@@ -152,6 +152,30 @@ def test_centre_line_follows_a_bent_tube_round_its_bend():
     assert line[-1, 0] > 200  # it reaches the end of the L's second arm
 
 
+def test_centre_line_with_a_reach_keeps_to_the_limb_beside_something_attached():
+    rng = np.random.default_rng(2)
+    # a tube 600 mm down the z axis (40 mm radius), and a sheet 180-260 mm
+    # beside it hanging from a bridge at 300 mm: the sheet lies as far along
+    # the path from the top as the tube's lower half
+    a = rng.uniform(0, 2 * np.pi, 6000)
+    tube = np.column_stack([40 * np.cos(a), 40 * np.sin(a), rng.uniform(0, 600, 6000)])
+    bridge = np.column_stack(
+        [rng.uniform(40, 180, 300), rng.uniform(-5, 5, 300), rng.uniform(295, 305, 300)]
+    )
+    sheet = np.column_stack(
+        [rng.uniform(180, 260, 3000), rng.uniform(-5, 5, 3000), rng.uniform(100, 300, 3000)]
+    )
+    cloud = np.concatenate([tube, bridge, sheet])
+    plain, plain_along = centre_line(cloud)
+    line, along = centre_line(cloud, reach=128.0)
+    below = (along > 440) & (along < 620)  # the tube below the bridge, short of its end
+    assert below.sum() >= 8
+    assert np.abs(line[below, 0]).max() < 20.0, line[below].round(0)
+    assert line[:, 2].min() < 30.0  # followed to the tube's end
+    # without a reach the line's steps are the means of the tube and the sheet
+    assert np.abs(plain[(plain_along > 440) & (plain_along < 620), 0]).max() > 100.0
+
+
 def _to_segment(points, a, b):
     t = np.clip((points - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
     return np.linalg.norm(points - (a + t[:, None] * (b - a)), axis=1)

@@ -172,13 +172,19 @@ def measure_spacing(points, *, sample=2000):
     return float(np.median(d[:, 4]))
 
 
-def centre_line(cloud, *, start=None, step=15.0, k=8, sample=1500):
+def centre_line(cloud, *, start=None, step=15.0, k=8, sample=1500, reach=None):
     """A limb's centre line: its points ordered by the distance along the limb.
 
     The points are joined to their ``k`` nearest neighbours and ordered by
     the shortest path from ``start`` (default: the highest point) through
     that graph, so the order follows a bent limb round its bend; the means
     of every ``step`` mm of that path are the line.
+
+    With ``reach`` (mm), each step's mean keeps only the points within
+    ``reach`` of its point nearest to the line so far: where something else
+    touching the limb lies as far along the path (a strip of the hip beside
+    a hanging hand, taken with the arm), the line follows the limb and not
+    the mean of the two.
 
     Returns
     -------
@@ -202,12 +208,35 @@ def centre_line(cloud, *, start=None, step=15.0, k=8, sample=1500):
     reached = np.isfinite(along)
     nodes, along = nodes[reached], along[reached]
     bins = np.floor(along / step).astype(np.int64)
+    if reach is not None:
+        keep = _followed(nodes, bins, reach)
+        nodes, along, bins = nodes[keep], along[keep], bins[keep]
     counts = np.bincount(bins)
     filled = counts > 0
     line = np.stack([np.bincount(bins, weights=nodes[:, c])[filled] for c in range(3)], axis=1)
     line /= counts[filled][:, None]
     lengths = np.bincount(bins, weights=along)[filled] / counts[filled]
     return line, lengths
+
+
+def _followed(nodes, bins, reach):
+    """Which nodes each step of a centre line keeps: those within ``reach``
+    of the step's node nearest to the previous step's mean (all of the first)."""
+    order = np.argsort(bins, kind="stable")
+    starts = np.searchsorted(bins[order], np.arange(bins.max() + 2))
+    keep = np.zeros(len(nodes), dtype=bool)
+    last = None
+    for a, b in zip(starts[:-1], starts[1:]):
+        members = order[a:b]
+        if not len(members):
+            continue
+        if last is not None:
+            points = nodes[members]
+            nearest = points[np.argmin(np.linalg.norm(points - last, axis=1))]
+            members = members[np.linalg.norm(points - nearest, axis=1) < reach]
+        keep[members] = True
+        last = nodes[members].mean(axis=0)
+    return keep
 
 
 def _joined(graph, nodes):
