@@ -109,6 +109,25 @@ def test_crease_finds_an_arm_pressed_against_the_trunk():
     assert crease(both[both[:, 1] < 0], 0.0, +1, all_round=False) is not None
 
 
+def test_crease_of_a_sparse_single_view_finds_an_upper_arm_at_the_chests_side():
+    from geomark.solid.parts import _crease_scale
+
+    # a flash view's slab: 7 mm between the trunk's points (150 x 100 mm
+    # half axes), an upper arm (r = 40) at its left side 30 mm in front of
+    # its widest point, the front half seen; its crease is about 15 mm deep
+    trunk = ring((0.0, 0.0), 1.0, n=90) * [150.0, 100.0]
+    arm = ring((185.0, -30.0), 40.0, n=20)
+    trunk = trunk[np.hypot(trunk[:, 0] - 185.0, trunk[:, 1] + 30.0) >= 40.0]
+    arm = arm[(arm[:, 0] / 150.0) ** 2 + (arm[:, 1] / 100.0) ** 2 > 1.0]
+    front = np.concatenate([trunk, arm])
+    front = front[front[:, 1] < 0]
+    scale = _crease_scale(30.0)  # a flash scan's grid cell
+    cut = crease(front, 0.0, +1, all_round=False, **scale)
+    assert cut is not None and 120.0 <= cut <= 170.0
+    # a set-back of 0.8 cells (24 mm), asked before, missed it
+    assert crease(front, 0.0, +1, all_round=False, bin_width=scale["bin_width"], depth=24.0) is None
+
+
 def test_crease_ignores_the_dip_between_the_breasts():
     angle = np.linspace(0, 2 * np.pi, 600, endpoint=False)
     trunk = np.column_stack([150 * np.cos(angle), 100 * np.sin(angle)])

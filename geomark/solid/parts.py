@@ -27,6 +27,8 @@ from .sections import circle_centre, crease, cut_slabs, group_range
 SLAB = 0.006
 #: The legs are taken up from this height (above the feet, which can touch).
 LEG_START = 0.06
+#: A crease is set back at least this many grid cells (and 8 mm), see _crease_scale.
+CREASE_DEPTH = 0.4
 #: Where the legs meet above this height, it is the crotch; lower down they
 #: only touch (knees together) and are split between their centres.
 MIN_CROTCH = 0.38
@@ -357,8 +359,13 @@ def _trim_attached(leg, last, side, all_round, cell):
 
 def _crease_scale(cell):
     """Profile bins and the set-back a crease needs, for a scan's grid cell:
-    a sparse scan's profiles are ragged by about its point spacing."""
-    return {"bin_width": max(10.0, 0.6 * cell), "depth": max(8.0, 0.8 * cell)}
+    a sparse scan's profiles are ragged by about its point spacing (a
+    single flash view's cell is 30 mm; the crease between its chest and an
+    upper arm at its side is 10-20 mm deep: on the tune population's flash
+    scans the set-back of CREASE_DEPTH cells, against 0.8 before, took the
+    upper arm off the trunk and the elbows' mean error fell from 24.6 to
+    20.0 mm)."""
+    return {"bin_width": max(10.0, 0.6 * cell), "depth": max(8.0, CREASE_DEPTH * cell)}
 
 
 def _split_trunk(pts, cell, midline, all_round, reach, stature):
