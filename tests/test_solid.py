@@ -574,6 +574,26 @@ def test_an_arm_seen_only_at_its_top_and_its_hand_has_an_inferred_elbow(sample_p
     assert elbow[2] < shoulder[2] - 0.1 * h  # below the shoulder, not on its top
 
 
+def test_the_wrist_follows_the_fingertips_a_hands_length_back(sample_parts):
+    from geomark.solid.joints import arm_centre_line
+
+    prepared, parts = sample_parts
+    before, _ = joint_markers(parts, prepared.points)
+    arm = parts.arms[1]
+    _, line, _ = arm_centre_line(arm, prepared.stature)
+    tip = line[-1]
+    u = (line[-1] - line[-4]) / np.linalg.norm(line[-1] - line[-4])
+    # the fingers 30 mm longer: the last 40 mm of the hand copied 30 mm on
+    end = arm[(arm - tip) @ u > -40.0]
+    longer = dataclasses.replace(
+        parts, arms={1: np.concatenate([arm, end + 30.0 * u]), -1: parts.arms[-1]}
+    )
+    after, _ = joint_markers(longer, prepared.points)
+    i = MARKER_NAMES.index("left_wrist")
+    # the wrist from the elbow stays; weighed with the fingertips' (0.7) it moves ~21 mm
+    assert 12.0 < (after[i] - before[i]) @ u < 28.0
+
+
 def test_stray_returns_above_an_arm_do_not_start_its_centre_line(sample_parts):
     prepared, parts = sample_parts
     before, _ = joint_markers(parts, prepared.points)

@@ -81,8 +81,6 @@ HIP_DEPTH = 0.31
 #: A single view sees only the pelvis' front; its depth is then this
 #: fraction of its width (median of the all-round tune scans: 0.63).
 PELVIS_DEPTH_PER_WIDTH = 0.63
-#: The elbow is looked for no nearer the arm's end than a hand's length (of stature).
-HAND = 0.095
 #: The hand is the widest section of the arm within PALM of its end, the
 #: wrist the narrowest within WRIST_SEARCH before it. That narrowest section
 #: lies about 10 mm above the wrist joint and on 15 mm steps of the centre
@@ -93,6 +91,15 @@ HAND = 0.095
 PALM = 0.07
 WRIST_SEARCH = 0.10
 WRIST_AGREE = 0.04
+#: The wrist lies HAND_LENGTH (of stature) back along the centre line from
+#: its end at the fingertips (ANSUR II: hand length is 0.110 +- 0.004 of
+#: stature; the line's last step ends a little short of the tips). Where
+#: that agrees with the wrist from the elbow within WRIST_AGREE, the two are
+#: weighed HAND_WEIGHT : 1 - HAND_WEIGHT (tune population: the wrists' mean
+#: error fell from 19.9 to 15.9 mm; the fingertips alone gave 28, as where the
+#: hand is lost against the thigh the line ends short of them).
+HAND_LENGTH = 0.108
+HAND_WEIGHT = 0.7
 #: The elbow lies this far (of stature) from the shoulder joint centre.
 UPPER_ARM = 0.136
 #: The epicondyles flank the olecranon, the medial one the more prominent:
@@ -282,7 +289,8 @@ def arm_joints(parts, side, points):
         # the axis; the shoulder's top is seen from the front as well
         back = np.array([0.0, np.pi / 4 * radius, 0.0])
         line, shoulder = line + back, shoulder + back
-    hand_along = along[-1] - HAND * h
+    # the elbow is looked for no nearer the arm's end than a hand's length
+    hand_along = along[-1] - HAND_LENGTH * h
     elbow, elbow_along, step = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
     if step is None:
         # no hand beyond the elbow (the arm seen ends in the forearm)
@@ -307,8 +315,18 @@ def arm_joints(parts, side, points):
         gaps.add("wrist")
     narrowest = wrist_section(along, section_radii(cloud, line), h)
     if narrowest is not None and abs(along[narrowest] - wrist_along) < WRIST_AGREE * h:
+        wrist_along = (wrist_along + along[narrowest]) / 2
         wrist = (wrist + line[narrowest]) / 2
+    # a hand's length back from the fingertips, where the line reaches them
+    # (it ends short of them when the hand is lost against the thigh)
+    if abs(hand_along - wrist_along) < WRIST_AGREE * h:
+        wrist = _on_line(line, along, HAND_WEIGHT * hand_along + (1 - HAND_WEIGHT) * wrist_along)
     return shoulder, elbow_joint, wrist, tuple(sorted(gaps))
+
+
+def _on_line(line, along, at):
+    """The point of a centre line at path length ``at`` (linear between its points)."""
+    return np.array([np.interp(at, along, line[:, c]) for c in range(3)])
 
 
 def arm_centre_line(arm, stature):
