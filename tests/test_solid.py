@@ -574,7 +574,7 @@ def test_an_arm_seen_only_at_its_top_and_its_hand_has_an_inferred_elbow(sample_p
     assert elbow[2] < shoulder[2] - 0.1 * h  # below the shoulder, not on its top
 
 
-def test_the_wrist_follows_the_fingertips_a_hands_length_back(sample_parts):
+def test_wrist_and_elbow_follow_the_fingertips(sample_parts):
     from geomark.solid.joints import arm_centre_line
 
     prepared, parts = sample_parts
@@ -592,6 +592,9 @@ def test_the_wrist_follows_the_fingertips_a_hands_length_back(sample_parts):
     i = MARKER_NAMES.index("left_wrist")
     # the wrist from the elbow stays; weighed with the fingertips' (0.7) it moves ~21 mm
     assert 12.0 < (after[i] - before[i]) @ u < 28.0
+    # the elbow a forearm back from that wrist is weighed in (0.3) too
+    j = MARKER_NAMES.index("left_elbow")
+    assert 1.5 < (after[j] - before[j]) @ u < 15.0
 
 
 def test_stray_returns_above_an_arm_do_not_start_its_centre_line(sample_parts):

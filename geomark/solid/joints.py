@@ -85,16 +85,19 @@ PELVIS_DEPTH_PER_WIDTH = 0.63
 #: wrist the narrowest within WRIST_SEARCH before it. That narrowest section
 #: lies about 10 mm above the wrist joint and on 15 mm steps of the centre
 #: line, so it is averaged with the point a forearm's length from the
-#: elbow when the two agree within WRIST_AGREE (all of stature; on the tune
+#: elbow when the two agree within AGREE (all of stature; on the tune
 #: population the wrists' mean error fell from 33.2 to 30.5 mm, against 34 for
 #: the narrowest section alone).
 PALM = 0.07
 WRIST_SEARCH = 0.10
-WRIST_AGREE = 0.04
+#: Two places found for a joint along an arm's centre line, by different
+#: cues, agree when their path lengths differ by less than this (of
+#: stature); only then are they weighed together.
+AGREE = 0.04
 #: The wrist lies HAND_LENGTH (of stature) back along the centre line from
 #: its end at the fingertips (ANSUR II: hand length is 0.110 +- 0.004 of
 #: stature; the line's last step ends a little short of the tips). Where
-#: that agrees with the wrist from the elbow within WRIST_AGREE, the two are
+#: that agrees with the wrist from the elbow within AGREE, the two are
 #: weighed HAND_WEIGHT : 1 - HAND_WEIGHT (tune population: the wrists' mean
 #: error fell from 19.9 to 15.9 mm; the fingertips alone gave 28, as where the
 #: hand is lost against the thigh the line ends short of them).
@@ -111,6 +114,13 @@ ELBOW_BACK = 0.5
 ELBOW_IN = 0.3
 #: The wrist lies this far (of stature) from the elbow.
 FOREARM = 0.179
+#: Going back from the wrist a hand's length from the fingertips, the
+#: elbow lies a forearm's length up the line too; where that agrees with the
+#: elbow from the shoulder within AGREE, it is weighed ELBOW_FROM_HAND
+#: against it (tune population: the elbows' mean error fell from 17.3 to
+#: 15.9 mm). The wrist is still measured from the shoulder's elbow, whose
+#: error is independent of the fingertips'.
+ELBOW_FROM_HAND = 0.3
 #: A forearm was followed when the centre line reaches this share of its
 #: length beyond the elbow; else the wrist is inferred. A wrist whose centre
 #: line jumps more than FOREARM_GAP of stature on its way from the elbow (a
@@ -301,6 +311,9 @@ def arm_joints(parts, side, points):
         return shoulder, None, None, ()  # the arm seen ends short of its elbow
     # an elbow placed across a gap in the arm seen (a sparse single view) was not seen
     gaps = {"elbow", "wrist"} if step > FOREARM_GAP * h else set()
+    from_shoulder, from_shoulder_along = elbow, elbow_along
+    elbow_along = _elbow_from_hand(line, along, elbow_along, hand_along, h)
+    elbow = _on_line(line, along, elbow_along)
     # the elbow's section is centred by a circle fit (an arm against the trunk
     # loses its inner side to it), then moved back to the epicondyles
     elbow_joint = limb_centre(cloud, line, elbow, radius) + radius * np.array(
@@ -309,19 +322,37 @@ def arm_joints(parts, side, points):
     beyond = along >= elbow_along
     if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
         return shoulder, elbow_joint, None, tuple(sorted(gaps))
-    wrist, wrist_along, _ = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
+    wrist, wrist_along, _ = _at_distance(
+        line, along, from_shoulder, FOREARM * h, from_shoulder_along, along[-1]
+    )
     forearm = line[(along >= elbow_along) & (along <= wrist_along)]
     if _largest_step(forearm) > FOREARM_GAP * h:
         gaps.add("wrist")
     narrowest = wrist_section(along, section_radii(cloud, line), h)
-    if narrowest is not None and abs(along[narrowest] - wrist_along) < WRIST_AGREE * h:
+    if narrowest is not None and abs(along[narrowest] - wrist_along) < AGREE * h:
         wrist_along = (wrist_along + along[narrowest]) / 2
         wrist = (wrist + line[narrowest]) / 2
     # a hand's length back from the fingertips, where the line reaches them
     # (it ends short of them when the hand is lost against the thigh)
-    if abs(hand_along - wrist_along) < WRIST_AGREE * h:
+    if abs(hand_along - wrist_along) < AGREE * h:
         wrist = _on_line(line, along, HAND_WEIGHT * hand_along + (1 - HAND_WEIGHT) * wrist_along)
     return shoulder, elbow_joint, wrist, tuple(sorted(gaps))
+
+
+def _elbow_from_hand(line, along, elbow_along, hand_along, h):
+    """The elbow's path length along an arm's centre line, weighed with the
+    point a forearm's length back up the line from the wrist a hand's length
+    from the fingertips (``hand_along``) where the two agree."""
+    if hand_along <= elbow_along:
+        return elbow_along
+    up = along <= hand_along
+    _, back_along, step = _at_distance(
+        line[up][::-1], along[up][::-1], _on_line(line, along, hand_along), FOREARM * h,
+        -np.inf, np.inf,
+    )  # fmt: skip
+    if step is None or abs(back_along - elbow_along) >= AGREE * h:
+        return elbow_along
+    return ELBOW_FROM_HAND * back_along + (1 - ELBOW_FROM_HAND) * elbow_along
 
 
 def _on_line(line, along, at):
