@@ -33,6 +33,11 @@ median of its left/right midpoints, so one misplaced marker does not move it.
     stature: an elbow extends only a few degrees past straight, and standing
     people bend it forwards (on the synthetic populations the true wrist is
     never more than 3 mm behind the elbow).
+``thigh_upright``
+    Each hip joint centre over its knee's, seen from the side, within
+    :data:`THIGH_LEAN` of stature: a standing thigh is within about 19
+    degrees of vertical (on the synthetic populations the true hip lies
+    0.010-0.046 of stature in front of the knee).
 
 Rules that read the body's surface (``points`` given):
 
@@ -164,6 +169,9 @@ SAME_LEG_GAP = 0.035
 #: How far behind its elbow (of stature, y) a wrist may be; the margin is the
 #: error of a good estimate of the elbow's depth.
 FOREARM_BACK = 0.006
+#: How far in front of or behind its knee (of stature, y) a hip joint centre
+#: may lie: 0.08 of stature against a thigh of ~0.245 is 19 degrees.
+THIGH_LEAN = 0.08
 #: A horizontal slice's points more than this apart (mm) start a new section.
 SECTION_GAP = 15.0
 #: How far (mm) outside a section's extent a joint may still be (skin noise,
@@ -507,8 +515,18 @@ def _forearm_backwards(body):
     ]
 
 
+def _thigh_upright(body):
+    """Each hip over its knee, seen from the side: standing thighs are near vertical."""
+    return [
+        f"{side}_hip"
+        for side in ("left", "right")
+        if body.has(f"{side}_hip", f"{side}_knee")
+        and abs(body[f"{side}_hip"][1] - body[f"{side}_knee"][1]) > THIGH_LEAN * body.stature
+    ]
+
+
 MARKER_RULES = (_height, _segment_length, _segment_ratio, _symmetry, _side, _shoulder_level,
-                _same_leg, _forearm_backwards)  # fmt: skip
+                _same_leg, _forearm_backwards, _thigh_upright)  # fmt: skip
 SURFACE_RULES = (
     _hip_outside_pelvis,
     _below_crotch,

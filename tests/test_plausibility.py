@@ -117,6 +117,18 @@ def test_a_wrist_behind_its_elbow_is_flagged_and_one_bent_forwards_is_not():
     assert "implausible:forearm_backwards" not in forwards["left_wrist"]
 
 
+def test_a_hip_far_in_front_of_its_knee_is_flagged_and_a_slight_lean_is_not():
+    # hands held in front of the pelvis taken for its front: the hip 200 mm forwards
+    ahead = plausibility_flags(moved("left_hip", [0, -200, 0]), stature=STATURE)
+    assert "implausible:thigh_upright" in ahead["left_hip"]
+    assert not any("thigh_upright" in f for f in ahead["right_hip"])
+    behind = plausibility_flags(moved("right_hip", [0, 200, 0]), stature=STATURE)
+    assert "implausible:thigh_upright" in behind["right_hip"]
+    # 40 mm is a thigh a few degrees off vertical
+    slight = plausibility_flags(moved("left_hip", [0, -40, 0]), stature=STATURE)
+    assert not any("thigh_upright" in f for f in slight["left_hip"])
+
+
 def test_a_shoulder_on_the_upper_arm_is_far_below_the_top_of_the_shoulder():
     # raised arm: the shoulder placed 120 mm down the arm, as real scans show
     points = body_points(PLAUSIBLE)
