@@ -287,9 +287,7 @@ def arm_joints(parts, side, points):
     was not found, the wrist None when the forearm was not."""
     h = parts.stature
     cloud, line, along = arm_centre_line(parts.arms[side], h)
-    if len(cloud) < 30:
-        return shoulder_centre(parts, side, points), None, None, ()
-    if len(line) < 6 or along[-1] < 0.2 * h:
+    if len(line) < 6 or along[-1] < 0.2 * h:  # no arm, or too little of one
         return shoulder_centre(parts, side, points), None, None, ()
     shoulder = shoulder_centre(parts, side, points, upper_arm_angle(cloud, line, along, side, h))
     radius = arm_radius(cloud, line)
