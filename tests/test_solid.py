@@ -136,6 +136,30 @@ def test_crease_ignores_the_dip_between_the_breasts():
     assert crease(np.concatenate([trunk, breasts]), 0.0, +1) is None
 
 
+def test_legs_are_not_followed_into_a_forearm_lying_across_a_thigh():
+    from geomark.solid.parts import _follow_legs
+
+    rng = np.random.default_rng(0)
+
+    def tube(x, r, z0, z1, n):
+        a = rng.uniform(0, 2 * np.pi, n)
+        return np.column_stack([x + r * np.cos(a), r * np.sin(a), rng.uniform(z0, z1, n)])
+
+    # two legs (r = 70 mm) up to a trunk at 800 mm, and 700-725 mm up a
+    # forearm lying across the front of the left thigh, 330 mm long
+    forearm = np.column_stack(
+        [rng.uniform(60, 180, 6000), rng.uniform(-400, -70, 6000), rng.uniform(700, 725, 6000)]
+    )
+    points = np.concatenate(
+        [tube(120, 70, 0, 800, 40000), tube(-120, 70, 0, 800, 40000),
+         tube(0, 200, 800, 1000, 20000), forearm]
+    )  # fmt: skip
+    sections, crotch, _ = _follow_legs(cut_slabs(points, 10.0), 1700.0, 10.0, 0.0, True)
+    assert crotch > 790.0  # not where the forearm's section met the other leg's
+    left = sections[1]
+    assert np.all(np.hypot(left[:, 1] - 120.0, left[:, 2]) < 20.0), left.round(0)
+
+
 def test_slabs_hold_every_point_once():
     rng = np.random.default_rng(0)
     points = rng.uniform([-100, -100, 0], [100, 100, 1000], (5000, 3))

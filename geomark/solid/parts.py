@@ -51,6 +51,12 @@ ARM_TOP = 0.86
 MIN_APART = 5
 #: A piece nearer than this to a leg's last centre continues the leg (of stature).
 LEG_STEP = 0.07
+#: Near the crotch a leg's section whose centre moved more than LEG_JUMP of
+#: its radius from the slab below took in something else (a hand in front
+#: of the thigh, the other thigh's top): the slab is skipped for that leg
+#: (tune population: all markers 13.24 -> 13.13 mm; 5 % of the legs' largest
+#: steps exceed 0.9 of the radius, mostly there).
+LEG_JUMP = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -316,8 +322,11 @@ def _follow_legs(slabs, stature, cell, midline, all_round):
             leg, hand = _trim_attached(leg, last[side], side, all_round, cell)
             loose[side].append(hand)
             if len(leg) >= 5:
-                sections[side].append(_section(leg, z))
-                last[side] = sections[side][-1]
+                section = _section(leg, z)
+                if z > MIN_CROTCH * stature and _jumped(section, last[side]):
+                    continue  # the piece took in a hand or the other thigh
+                sections[side].append(section)
+                last[side] = section
         used = set(nearest.values())
         for j, piece in enumerate(pieces):
             side = 1 if piece[:, 0].mean() >= midline else -1
@@ -338,6 +347,12 @@ def _follow_legs(slabs, stature, cell, midline, all_round):
     legs = {side: np.array(rows) for side, rows in sections.items()}
     loose = {s: np.concatenate(p) if p else np.zeros((0, 3)) for s, p in loose.items()}
     return legs, crotch, loose
+
+
+def _jumped(section, last):
+    """Whether a leg's section (z, x, y, r) moved sideways from the one below
+    by more than :data:`LEG_JUMP` of that one's radius."""
+    return bool(np.hypot(*(section[1:3] - last[1:3])) > LEG_JUMP * last[3])
 
 
 def _section(points, z):
