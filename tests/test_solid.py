@@ -621,6 +621,27 @@ def test_wrist_and_elbow_follow_the_fingertips(sample_parts):
     assert 1.5 < (after[j] - before[j]) @ u < 15.0
 
 
+def test_hips_follow_a_pelvis_moved_sideways_under_the_trunk(sample_parts):
+    from geomark.solid.joints import hip_centre
+
+    prepared, parts = sample_parts
+    h = prepared.stature
+    z = 0.5 * h
+    # a sideways lean moves the pelvis 30 mm over the trunk's midline
+    torso = parts.torso.copy()
+    torso[torso[:, 2] < 0.6 * h, 0] += 30.0
+    leaned = dataclasses.replace(parts, torso=torso)
+    for side in (1, -1):
+        moved = hip_centre(leaned, side, z)[0] - hip_centre(parts, side, z)[0]
+        assert moved == pytest.approx(30.0, abs=3.0)  # not 0.42 x 30 from the midline
+    # a single view's hip band keeps the trunk's midline (its sides carry the hands)
+    front = dataclasses.replace(parts, all_round=False)
+    moved = (
+        hip_centre(dataclasses.replace(front, torso=torso), 1, z)[0] - hip_centre(front, 1, z)[0]
+    )
+    assert moved == pytest.approx(0.42 * 30.0, abs=3.0)
+
+
 def test_stray_returns_above_an_arm_do_not_start_its_centre_line(sample_parts):
     prepared, parts = sample_parts
     before, _ = joint_markers(parts, prepared.points)

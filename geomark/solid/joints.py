@@ -257,13 +257,20 @@ def hip_centre(parts, side, z):
     """A hip joint centre at height ``z`` from the pelvis' width and depth there."""
     h = parts.stature
     band = parts.torso[np.abs(parts.torso[:, 2] - z) < 0.015 * h]
+    middle = parts.midline
     if len(band) >= 10:
-        mine = band[side * (band[:, 0] - parts.midline) >= 0]
-        outer = np.quantile(side * (mine[:, 0] - parts.midline), 0.98) if len(mine) else 0.0
-        width = np.subtract(*np.quantile(band[:, 0], [0.98, 0.02]))
+        right, left = np.quantile(band[:, 0], [0.02, 0.98])
+        width = left - right
+        if parts.all_round:
+            # the pelvis' own middle: a sideways lean moves it over the
+            # trunk's midline (a single view's hip band still carries the
+            # hands at its sides, so its extent is not the pelvis')
+            middle = (left + right) / 2
+        mine = band[side * (band[:, 0] - middle) >= 0]
+        outer = np.quantile(side * (mine[:, 0] - middle), 0.98) if len(mine) else 0.0
         # the belly's front and the buttocks lie in the pelvis' middle; its
         # sides can carry a hand or forearm held against them
-        central = band[np.abs(band[:, 0] - parts.midline) < PELVIS_CENTRAL * width / 2]
+        central = band[np.abs(band[:, 0] - middle) < PELVIS_CENTRAL * width / 2]
         front, back = np.quantile((central if len(central) >= 10 else band)[:, 1], [0.02, 0.98])
     else:
         # the joint's height falls below the crotch (a low pelvis, or thighs
@@ -276,7 +283,7 @@ def hip_centre(parts, side, z):
         width = max(t[1] + t[3] for t in tops) - min(t[1] - t[3] for t in tops)
     if not parts.all_round:
         back = front + PELVIS_DEPTH_PER_WIDTH * width
-    x = parts.midline + side * HIP_WIDTH * outer
+    x = middle + side * HIP_WIDTH * outer
     return np.array([x, front + HIP_DEPTH * (back - front), z])
 
 
