@@ -59,11 +59,12 @@ SINGLE_VIEW_LEG_BACK = 0.2
 #: Hip joint centre height, without a back to read: HIP_HEIGHT[0] * stature
 #: + HIP_HEIGHT[1] * the knees' mean height. In ANSUR II's 6,068 adults
 #: trochanterion height is 0.2162 stature + 1.0598 lateral femoral
-#: epicondyle height (rms 20 mm, against 26 for stature alone); the joint
-#: centre lies 0.0021 of stature under it on the tune population (rms 25 mm
-#: there, against 29 for stature alone and 32 for the stature-and-crotch
-#: rule used before, the crotch being found too low where thighs touch).
-HIP_HEIGHT = (0.2141, 1.0598)
+#: epicondyle height (rms 20 mm, against 26 for stature alone). The offset
+#: is fitted on the scans the rule is for, the tune population's single
+#: views: with the knees they find (a little low), the joint centre comes
+#: out 0.0024 of stature above it (rms 24 mm there; the 0.0021 under it
+#: fitted when the rule served every scan left them 7.6 mm low).
+HIP_HEIGHT = (0.2186, 1.0598)
 #: With the back seen, from the buttock's height - where it protrudes most,
 #: the maximum of the back profile between the crotch and the small of the
 #: back (the profile's minimum in LUMBAR_BAND, of stature). In ANSUR II
