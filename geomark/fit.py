@@ -43,7 +43,7 @@ from ._validation import check_positive_int, check_rng
 from .errors import GeomarkError, InputError, require
 from .estimate import MarkerEstimator, _Clock
 from .markers import MARKER_NAMES
-from .solid.parts import TRUNK_BAND, seen_all_round
+from .solid.parts import trunk_view
 
 #: Bounds of the fitted phenotype values (anny's ``age`` 0.76–0.84 spans the
 #: adults of ANSUR II: 0.77 is 18 years, 0.83 is 64).
@@ -55,24 +55,6 @@ PHENOTYPE_BOUNDS = {
     "height": (0.0, 1.0),
     "proportions": (0.0, 1.0),
 }
-
-#: The fitted pose angles, in the order of the parameter vector: the
-#: :func:`geomark.synth.body.pose_angles` names, sided ones as (left, right).
-POSE_SLOTS = (
-    ("feet_half", None),
-    ("abduction", 0),
-    ("abduction", 1),
-    ("flexion", 0),
-    ("flexion", 1),
-    ("elevation", 0),
-    ("elevation", 1),
-    ("protraction", 0),
-    ("protraction", 1),
-    ("yaw", None),
-    ("head_tilt", None),
-    ("head_turn", None),
-    ("lean", None),
-)
 
 #: Robust scale of the Geman–McClure loss at the first and the last
 #: iteration, mm (geometric in between): coarse first, so that parts far
@@ -115,13 +97,6 @@ FLAG_NOT_CONVERGED = "not_converged"
 #: Share of the iterations in which only the pose, the translation and the
 #: phenotype move (the local changes join after them).
 POSE_FIRST = 0.3
-
-#: anny genders (0 male, 1 female) the fit's first iterations start from.
-#: One start between the two: a male and a female start, the better one
-#: kept after the pose iterations, was tried and was no better on the first
-#: "report" subjects (the costs at that stage's coarse scale do not tell
-#: the right gender) for 30 % more time.
-GENDER_STARTS = (0.5,)
 
 #: Step of the forward-difference Jacobian (logits, radians, metres).
 _STEP = 1e-6
@@ -368,18 +343,9 @@ def fit_body(points, start=None, *, stature, n_points=3000, n_body=1500, max_ite
 
 
 def is_front_view(points, stature):
-    """Whether a prepared scan sees the body from the front only (a flash LADAR view).
-
-    The geomark method's own test (:func:`geomark.solid.parts.seen_all_round`)
-    on the trunk in :data:`~geomark.solid.parts.TRUNK_BAND`: round its
-    midline a whole-body scan has a front and a back surface, a single front
-    view only the front.
-    """
-    z = points[:, 2]
-    band = points[(z > TRUNK_BAND[0] * stature) & (z < TRUNK_BAND[1] * stature)]
-    if not len(band):
-        return False
-    return not seen_all_round(band, float(np.median(band[:, 0])), stature)
+    """Whether a prepared scan sees the body from the front only (a flash LADAR view):
+    the geomark method's own test, :func:`geomark.solid.parts.trunk_view`."""
+    return not trunk_view(points, stature)[1]
 
 
 @functools.lru_cache(maxsize=1)
@@ -392,7 +358,13 @@ class _FitModel:
     """The anny model with the fit's parameter vector: (b, p) → posed vertices, mm."""
 
     def __init__(self, model):
-        from .synth.body import LOCAL_CHANGES, LOCAL_RANGE, PHENOTYPE_NAMES
+        from .synth.body import (
+            LOCAL_CHANGES,
+            LOCAL_RANGE,
+            PHENOTYPE_NAMES,
+            POSE_ANGLES,
+            SIDED_ANGLES,
+        )
         from .synth.landmarks import landmark_vertices
 
         self.torch = require("torch", "synth")
@@ -403,8 +375,15 @@ class _FitModel:
         self.local_names = LOCAL_CHANGES
         self.local_range = LOCAL_RANGE
         self.n_phen, self.n_local = len(PHENOTYPE_NAMES), len(LOCAL_CHANGES)
+        # the fitted pose angles, in the parameter vector's order: the
+        # POSE_ANGLES of geomark.synth.body, sided ones as (left, right)
+        self.slots = tuple(
+            (name, side)
+            for name in POSE_ANGLES
+            for side in ((0, 1) if name in SIDED_ANGLES else (None,))
+        )
         self.pose_at = self.n_phen + self.n_local
-        self.shift_at = self.pose_at + len(POSE_SLOTS)
+        self.shift_at = self.pose_at + len(self.slots)
         self.n_params = self.shift_at + 3
         bounds = np.array([PHENOTYPE_BOUNDS[name] for name in PHENOTYPE_NAMES])
         self.lo, self.span = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
@@ -426,7 +405,7 @@ class _FitModel:
     def angles(self, x):
         """The pose-angle dict of :func:`geomark.synth.body.pose_angles` for rows ``x``."""
         out = {}
-        for j, (name, side) in enumerate(POSE_SLOTS):
+        for j, (name, side) in enumerate(self.slots):
             column = x[:, self.pose_at + j]
             if side is None:
                 out[name] = column
@@ -491,7 +470,7 @@ def initial_params(model, start, stature, points):
         u = (phen[name] - model.lo[i]) / model.span[i]
         x[i] = np.log(u / (1.0 - u))
     pose = _start_pose(start)
-    for j, (name, side) in enumerate(POSE_SLOTS):
+    for j, (name, side) in enumerate(model.slots):
         x[model.pose_at + j] = pose[name] if side is None else pose[name][side]
     body = model.vertices(x)[0]
     shift = np.empty(3)
@@ -580,9 +559,7 @@ def _pairs(model, x, *, sample, tree, dense, body_idx, front_only, sigma):
     """
     vertices = model.vertices(x)[0]
     normals = vertex_normals(vertices, model.faces)
-    # scan → body: each scan point to the plane of its nearest vertex
-    _, nearest = cKDTree(vertices).query(sample)
-    to_body = np.abs(((sample - vertices[nearest]) * normals[nearest]).sum(1))
+    nearest, to_body = _to_body(vertices, normals, sample)
     w_scan = _weights(to_body, sigma) / len(sample)
     # body → scan: vertices the scan can see, to their nearest scan point
     body_n = normals[body_idx]
@@ -597,6 +574,12 @@ def _pairs(model, x, *, sample, tree, dense, body_idx, front_only, sigma):
         (inverse[len(nearest) :], dense[near], normals[idx], w_body),
     ]
     return subset, terms
+
+
+def _to_body(vertices, normals, sample):
+    """Each scan point's nearest vertex and its distance to that vertex' tangent plane, mm."""
+    _, nearest = cKDTree(vertices).query(sample)
+    return nearest, np.abs(((sample - vertices[nearest]) * normals[nearest]).sum(1))
 
 
 def _residuals(model, x_rows, subset, terms):
@@ -617,7 +600,7 @@ def _prior(model, x_rows):
     phen = x_rows[:, 2 : model.n_phen] / PRIOR_SPREAD["phenotype"]
     local = model.local_range * np.tanh(x_rows[:, model.n_phen : model.pose_at])
     parts = [phen, local / PRIOR_SPREAD["local"]]
-    for j, (name, _) in enumerate(POSE_SLOTS):
+    for j, (name, _) in enumerate(model.slots):
         if name in PRIOR_SPREAD:
             angle = x_rows[:, model.pose_at + j : model.pose_at + j + 1]
             parts.append(angle / np.radians(PRIOR_SPREAD[name]))
@@ -627,34 +610,26 @@ def _prior(model, x_rows):
 def _levenberg_marquardt(model, x, data, max_iter):
     """Iterate correspondences and damped Gauss–Newton steps; returns x, costs, converged.
 
-    The first :data:`POSE_FIRST` of the iterations run once from each of
-    :data:`GENDER_STARTS`; the fit goes on from the start that reached the
-    lower cost.
+    The body starts between the genders (anny's gender 0.5, from
+    :func:`initial_params`): a male and a female start, the better one kept
+    after the pose iterations, was tried and was no better on the first
+    "report" subjects (the costs at that stage's coarse scale do not tell
+    the right gender) for 30 % more time.
     """
-    first = max(1, int(np.ceil(POSE_FIRST * max_iter)))
-    tried = []
-    for gender in GENDER_STARTS:
-        start = x.copy()
-        u = (gender - model.lo[0]) / model.span[0]
-        start[0] = np.log(u / (1.0 - u))
-        tried.append(_iterate(model, start, data, range(first), max_iter, 1e-3, []))
-    x, costs, damping, converged = min(tried, key=lambda t: t[1][-1])
-    if not converged:
-        x, costs, damping, converged = _iterate(
-            model, x, data, range(first, max_iter), max_iter, damping, costs
-        )
+    x, costs, converged = _iterate(model, x, data, max_iter)
     return x, np.array(costs), converged or max_iter == 1
 
 
-def _iterate(model, x, data, iterations, max_iter, damping, costs):
-    """LM iterations ``iterations`` of ``max_iter``; returns x, costs, damping, converged."""
-    costs = list(costs)
+def _iterate(model, x, data, max_iter):
+    """``max_iter`` LM iterations; returns x, costs, converged."""
+    costs = []
+    damping = 1e-3
     # the local changes wait until the pose has settled: early on, with the
     # limbs still off, they would bend the body's proportions to the pose's
     # error (an upper arm lengthened for a shoulder too high) and stay there
     posing = np.ones(model.n_params, bool)
     posing[model.n_phen : model.pose_at] = False
-    for it in iterations:
+    for it in range(max_iter):
         sigma = SIGMA_START * (SIGMA_END / SIGMA_START) ** (it / max(max_iter - 1, 1))
         free = posing if it < POSE_FIRST * max_iter else np.ones(model.n_params, bool)
         subset, terms = _pairs(model, x, sigma=sigma, **data)
@@ -685,8 +660,8 @@ def _iterate(model, x, data, iterations, max_iter, damping, costs):
         costs.append(new)
         # converged: the last step at the final scale gained under 0.1 %
         if sigma <= SIGMA_END * 1.2 and cost - new < 1e-3 * cost:
-            return x, costs, damping, True
-    return x, costs, damping, False
+            return x, costs, True
+    return x, costs, False
 
 
 def _body_fit(model, x, sample, cost, converged, front_only):
@@ -696,13 +671,11 @@ def _body_fit(model, x, sample, cost, converged, front_only):
     vertices = model.vertices(x)[0]
     landmarks = {name: vertices[i].copy() for name, i in model.landmarks.items()}
     points = truth_markers(landmarks).to_array()
-    normals = vertex_normals(vertices, model.faces)
-    _, nearest = cKDTree(vertices).query(sample)
-    distance = np.abs(((sample - vertices[nearest]) * normals[nearest]).sum(1))
+    _, distance = _to_body(vertices, vertex_normals(vertices, model.faces), sample)
     torch = model.torch
     phen, local = model.shape(torch.as_tensor(x[None]))
     pose = {}
-    for j, (name, side) in enumerate(POSE_SLOTS):
+    for j, (name, side) in enumerate(model.slots):
         value = float(x[model.pose_at + j])
         label = name if side is None else f"{name}_{'left' if side == 0 else 'right'}"
         pose[label] = value * 2000.0 if name == "feet_half" else float(np.degrees(value))

@@ -159,6 +159,19 @@ def test_fit_is_registered():
     assert METHODS["fit"].estimator is Fit
 
 
+def test_vertex_normals_match_trimeshs_area_weighted_normals():
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(subdivisions=2)
+    vertices = mesh.vertices * [1.0, 2.0, 0.5]  # an ellipsoid: faces of unequal area
+    a, b, c = (vertices[mesh.faces[:, i]] for i in range(3))
+    # trimesh's sum of the faces' normals at each vertex, weighted by their area
+    reference = trimesh.geometry.mean_vertex_normals(
+        len(vertices), mesh.faces, np.cross(b - a, c - a)
+    )
+    assert np.allclose(vertex_normals(vertices, mesh.faces), reference, atol=1e-9)
+
+
 def test_vertex_normals_point_out_of_a_closed_body(subject):
     body = subject.body
     normals = vertex_normals(body.vertices, body.faces)

@@ -125,9 +125,7 @@ def find_parts(points, stature, *, point_spacing=None):
     # and coarser cells for its slabs to hold whole rings
     cell = float(np.clip(2.5 * point_spacing, 8.0, 30.0))
     slabs = cut_slabs(points, max(SLAB * stature, 2.5 * point_spacing))
-    trunk_band = slabs.between(TRUNK_BAND[0] * stature, TRUNK_BAND[1] * stature)
-    midline = float(np.median(trunk_band[:, 0])) if len(trunk_band) else 0.0
-    all_round = seen_all_round(trunk_band, midline, stature)
+    midline, all_round = trunk_view(points, stature)
     legs, crotch, loose = _follow_legs(slabs, stature, cell, midline, all_round)
     arms = {side: [loose[side]] for side in (1, -1)}
     torso, widths = [], []
@@ -153,6 +151,15 @@ def find_parts(points, stature, *, point_spacing=None):
         arm_points[side] = cloud[cloud[:, 2] < min(neck, ARM_TOP * stature)]
     head = points[points[:, 2] >= neck]
     return Parts(stature, midline, crotch, neck, all_round, legs, arm_points, head, torso)
+
+
+def trunk_view(points, stature):
+    """The trunk's midline (x, mm) and whether its back was seen
+    (:func:`seen_all_round`), both read in :data:`TRUNK_BAND` of stature."""
+    z = points[:, 2]
+    band = points[(z >= TRUNK_BAND[0] * stature) & (z < TRUNK_BAND[1] * stature)]
+    midline = float(np.median(band[:, 0])) if len(band) else 0.0
+    return midline, seen_all_round(band, midline, stature)
 
 
 def seen_all_round(band, midline, stature):
