@@ -52,8 +52,10 @@ CONFIGS = (
     ("mm, no evidence", False, ()),
     ("stature", True, ()),
     ("stature + flags", True, ("flags",)),
+    ("stature + view", True, ("view",)),
     ("stature + enclosure", True, ("enclosure",)),
-    ("stature + flags + enclosure", True, uncertainty.TERMS),
+    ("stature + flags + enclosure", True, ("flags", "enclosure")),
+    ("stature + flags + view + enclosure", True, uncertainty.TERMS),
 )
 #: The configuration the shipped table is used with.
 FINAL = CONFIGS[-1][0]
@@ -94,7 +96,12 @@ def main(argv=None):
         table = tables[True]
         if Path(args.out_table).exists():
             old = uncertainty.load_table(args.out_table)
-            table["methods"] = old["methods"] | table["methods"]
+            # an entry written before entries named their terms has the table's
+            kept = {
+                method: {"terms": old.get("terms", list(uncertainty.TERMS))} | entry
+                for method, entry in old["methods"].items()
+            }
+            table["methods"] = kept | table["methods"]
         Path(args.out_table).write_text(json.dumps(table, indent=1) + "\n")
     text, curves = report_text(tables, tune, report, args)
     print(text)

@@ -11,6 +11,12 @@ markers that the evidence of one estimate splits them into:
 ``flags``
     ``"flagged"`` when the marker carries any flag (inferred, outside the
     hull, depth fallback, implausible), else ``"unflagged"``.
+``view``
+    ``"all-round"`` when the scan saw the trunk's back as well as its front
+    (:func:`geomark.solid.parts.trunk_view`), else ``"single-view"``: one
+    depth camera's view, whose depths between front and back are guesses.
+    One value for every marker of a scan; known only when the scan's points
+    are given.
 ``enclosure``
     ``"enclosed"`` when the scan's surface surrounds the marker in its
     horizontal section (points in at least :data:`ENCLOSED_SECTORS` of
@@ -23,7 +29,9 @@ markers that the evidence of one estimate splits them into:
 A marker's radius is that of the most specific group its evidence names
 that had at least ``min_count`` tuning markers (a term is dropped, the last
 first, until one had), so it is never a guess from a handful of markers; a
-method the table does not know gets no radius at all. Left and right
+method the table does not know gets no radius at all. Each method's entry
+names the terms it was fitted with, so an entry fitted before a term was
+added keeps its groups. Left and right
 markers share their joint's group (the errors are pooled over both sides).
 Each radius is a split-conformal quantile of the group's tuning errors, so a
 new marker of the same population falls within it with probability at least
@@ -52,10 +60,11 @@ from .evaluate import marker_errors
 from .markers import MARKER_NAMES, MarkerSet, _height_bands
 from .plausibility import to_caesar
 from .preprocess import PreparedScan
+from .solid.parts import trunk_view
 from .units import mm_per_unit
 
 #: The evidence terms, most general first (the last is dropped first).
-TERMS = ("flags", "enclosure")
+TERMS = ("flags", "view", "enclosure")
 #: Quantile levels a table holds radii for; 0.68 is the MarkerSet's.
 LEVELS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.68, 0.7, 0.8, 0.9, 0.95)
 #: The level of :attr:`MarkerSet.uncertainty`.
@@ -88,9 +97,9 @@ def with_uncertainty(markers, *, method=None, table=None, points=None):
     points : (n, 3) float or geomark.io.Scan or geomark.preprocess.PreparedScan, optional
         The scan's points, in the markers' frame and units, or the prepared
         scan of the estimate (its body points, taken back to that frame; what
-        the calibration read): adds the ``enclosure`` evidence (its radii are
-        sharper; without points the radii are those of the flags alone,
-        calibrated over all scans).
+        the calibration read): adds the ``view`` and ``enclosure`` evidence
+        (its radii are sharper; without points the radii are those of the
+        flags alone, calibrated over all scans).
 
     Returns
     -------
@@ -155,6 +164,8 @@ def marker_radii(
     scale = stature if entry["scale"] == "stature" else 1.0 / mm_per_unit(markers.units)
     if evidence is None:
         evidence = marker_evidence(markers, points)
+    # the entry's own terms, in its order (an older entry knows fewer of them)
+    terms = [term for term in entry.get("terms", table.get("terms", TERMS)) if term in terms]
     radii = {}
     for name in MARKER_NAMES:
         groups = entry["markers"].get(name, {})
@@ -172,8 +183,8 @@ def marker_evidence(markers, points=None):
     markers : MarkerSet
     points : (n, 3) float or geomark.io.Scan or geomark.preprocess.PreparedScan, optional
         The scan's points in the markers' frame and units, or the estimate's
-        prepared scan; the ``enclosure`` term needs them and the markers'
-        frame (rotation, origin, scale_to_mm).
+        prepared scan; the ``view`` and ``enclosure`` terms need them and the
+        markers' frame (rotation, origin, scale_to_mm).
 
     Returns
     -------
@@ -197,8 +208,10 @@ def marker_evidence(markers, points=None):
     frame = markers.frame
     rotation = np.asarray(frame["rotation"], dtype=np.float64)
     body = float(frame["scale_to_mm"]) * (points - np.asarray(frame["origin"])) @ rotation.T
+    view = "all-round" if trunk_view(body, stature)[1] else "single-view"
     enclosed = _enclosed(caesar, body, stature)
     for name, inside in zip(MARKER_NAMES, enclosed):
+        evidence[name]["view"] = view
         evidence[name]["enclosure"] = "enclosed" if inside else "open"
     return evidence
 
@@ -206,12 +219,18 @@ def marker_evidence(markers, points=None):
 def group_keys(evidence, terms=TERMS):
     """The table keys of a marker's groups, most specific first, ending with ``"all"``.
 
-    >>> group_keys({"flags": "flagged", "enclosure": "open"})
+    The key joins the marker's evidence in the order of ``terms`` (a table
+    entry's own), leaving out the terms the evidence does not hold.
+
+    >>> evidence = {"flags": "flagged", "view": "all-round", "enclosure": "open"}
+    >>> group_keys(evidence)
+    ['flagged/all-round/open', 'flagged/all-round', 'flagged', 'all']
+    >>> group_keys(evidence, terms=("flags", "enclosure"))
     ['flagged/open', 'flagged', 'all']
-    >>> group_keys({"flags": "flagged", "enclosure": "open"}, terms=("enclosure",))
-    ['open', 'all']
+    >>> group_keys({"flags": "unflagged"})
+    ['unflagged', 'all']
     """
-    values = [evidence[term] for term in TERMS if term in terms and term in evidence]
+    values = [evidence[term] for term in terms if term in evidence]
     return ["/".join(values[:n]) for n in range(len(values), 0, -1)] + ["all"]
 
 
@@ -238,9 +257,10 @@ def fit_table(samples, *, levels=LEVELS, min_count=MIN_COUNT, by_stature=True, s
     -------
     dict
         JSON-ready: ``{"levels", "min_count", "terms", "methods": {method:
-        {"source", "scans", "scale", "markers": {name: {group: {"count",
-        "radius"}}}}}}``; a radius is a share of stature (``scale``
-        ``"stature"``) or mm (``"mm"``), one per level.
+        {"source", "scans", "scale", "terms", "markers": {name: {group:
+        {"count", "radius"}}}}}}``; a radius is a share of stature (``scale``
+        ``"stature"``) or mm (``"mm"``), one per level; a group's key joins
+        its evidence in the order of ``terms`` (:func:`group_keys`).
     """
     levels = [float(q) for q in levels]
     if not levels or not all(0 < q < 1 for q in levels):
@@ -279,6 +299,7 @@ def fit_table(samples, *, levels=LEVELS, min_count=MIN_COUNT, by_stature=True, s
             "source": source,
             "scans": len(rows),
             "scale": "stature" if by_stature else "mm",
+            "terms": list(TERMS),
             "markers": markers,
         }
     return {"levels": levels, "min_count": int(min_count), "terms": list(TERMS), "methods": methods}

@@ -22,11 +22,15 @@ IDENTITY = {"rotation": np.eye(3).tolist(), "origin": [0.0, 0.0, 0.0], "scale_to
 AT68 = LEVELS.index(0.68)
 
 
-def _table(groups, *, scale="stature", method="demo"):
-    """A table whose every marker has ``groups`` {key: radius at every level}."""
+def _table(groups, *, scale="stature", method="demo", terms=None):
+    """A table whose every marker has ``groups`` {key: radius at every level}; its entry
+    names the evidence ``terms`` it was fitted with when given (else: every term)."""
     entry = {key: {"count": 50, "radius": [r] * len(LEVELS)} for key, r in groups.items()}
     markers = {name: entry for name in MARKER_NAMES}
-    return {"levels": list(LEVELS), "methods": {method: {"scale": scale, "markers": markers}}}
+    method_entry = {"scale": scale, "markers": markers}
+    if terms is not None:
+        method_entry["terms"] = list(terms)
+    return {"levels": list(LEVELS), "methods": {method: method_entry}}
 
 
 def _estimate(units="mm", stature=1800.0, **kwargs):
@@ -203,7 +207,11 @@ def test_enclosure_tells_a_marker_seen_all_round_from_one_seen_from_the_front():
     assert seen["head"]["flags"] == "flagged" and seen["left_knee"]["flags"] == "unflagged"
     one_side = marker_evidence(ms, front)
     assert {one_side[name]["enclosure"] for name in MARKER_NAMES} == {"open"}
-    table = _table({"all": 0.05, "unflagged/enclosed": 0.01, "unflagged/open": 0.04})
+    # an entry fitted with these two terms (before the view term) keeps its groups
+    table = _table(
+        {"all": 0.05, "unflagged/enclosed": 0.01, "unflagged/open": 0.04},
+        terms=("flags", "enclosure"),
+    )
     assert with_uncertainty(ms, table=table, points=whole).uncertainty["left_knee"] == (
         pytest.approx(0.018)
     )
@@ -214,6 +222,45 @@ def test_enclosure_tells_a_marker_seen_all_round_from_one_seen_from_the_front():
     assert with_uncertainty(ms, table=table, points=front).uncertainty["head"] == (
         pytest.approx(0.09)
     )
+
+
+def _trunk(stature, *, back=True):
+    """Points of an elliptic trunk (300 x 220 mm) over the height the view is read in;
+    only its front half (-y) when not ``back``."""
+    angles = np.linspace(-np.pi, np.pi, 120, endpoint=False)
+    points = _ring((0.0, 0.0), 1.0, angles, np.linspace(0.55, 0.75, 40) * stature)
+    points *= [150.0, 110.0, 1.0]
+    return points if back else points[points[:, 1] < 0]
+
+
+def test_view_tells_a_trunk_seen_all_round_from_one_seen_by_a_single_camera():
+    ms = _estimate(stature=1800.0)
+    round_, single = _trunk(1800.0), _trunk(1800.0, back=False)
+    assert {e["view"] for e in marker_evidence(ms, round_).values()} == {"all-round"}
+    assert {e["view"] for e in marker_evidence(ms, single).values()} == {"single-view"}
+    table = _table(
+        {"all": 0.05, "unflagged": 0.03, "unflagged/all-round": 0.01, "unflagged/single-view": 0.02}
+    )
+    assert with_uncertainty(ms, table=table, points=round_).uncertainty["head"] == (
+        pytest.approx(18.0)
+    )
+    assert with_uncertainty(ms, table=table, points=single).uncertainty["head"] == (
+        pytest.approx(36.0)
+    )
+    # without points the view is not known: the flags' group alone
+    assert with_uncertainty(ms, table=table).uncertainty["head"] == pytest.approx(54.0)
+
+
+def test_fitted_groups_join_the_evidence_in_the_order_of_the_entrys_terms():
+    samples = _gaussian_samples(np.random.default_rng(5), 12, 10.0, 1800.0)
+    for i, (_, _, evidence) in enumerate(samples):
+        for name in MARKER_NAMES:
+            evidence[name] |= {"view": "single-view" if i % 2 else "all-round", "enclosure": "open"}
+    entry = fit_table({"demo": samples})["methods"]["demo"]
+    assert entry["terms"] == ["flags", "view", "enclosure"]
+    knee = entry["markers"]["left_knee"]
+    assert knee["unflagged/single-view/open"]["count"] == 12  # 6 scans, both knees
+    assert knee["unflagged/all-round"]["count"] == knee["unflagged/open"]["count"] / 2 == 12
 
 
 def test_enclosure_needs_the_markers_frame():
