@@ -477,6 +477,38 @@ def test_a_raised_arm_brings_the_shoulder_nearer_the_midline(sample_parts):
         assert 0 < side * (hanging[0] - raised[0]) < 0.03 * prepared.stature
 
 
+def test_the_shoulder_marker_moves_with_the_arms_angle_and_the_chain_keeps_its_anchor(
+    sample_parts, monkeypatch
+):
+    from geomark.solid import joints
+
+    prepared, parts = sample_parts
+    h, at_anchor = prepared.stature, np.sin(np.radians(joints.SHOULDER_ARM_ANGLE))
+    for side, degrees in ((1, 20.0), (1, -12.0), (-1, 20.0)):
+        # the arm (the sample's at 22 degrees) swung out (raised) or in about its top
+        arm = parts.arms[side]
+        top = arm[np.argmax(arm[:, 2])]
+        a = np.radians(-side * degrees)
+        turn = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+        swung = dataclasses.replace(parts, arms=parts.arms | {side: (arm - top) @ turn.T + top})
+        shoulder, elbow, wrist, _ = joints.arm_joints(swung, side, prepared.points)
+        cloud, line, along = joints.arm_centre_line(swung.arms[side], h)
+        sine = joints.upper_arm_angle(cloud, line, along, side, h)
+        anchor = joints.shoulder_centre(swung, side, prepared.points, sine)
+        move = shoulder - anchor
+        # inwards, forwards and up for an arm raised beyond 22 degrees, the other way below
+        beyond = sine - at_anchor
+        assert np.sign(beyond) == np.sign(degrees) and abs(beyond) > 0.1
+        assert side * move[0] * beyond < 0 and move[1] * beyond > 0 and move[2] * beyond > 0
+        assert np.linalg.norm(move) < 0.01 * h
+        monkeypatch.setattr(joints, "SHOULDER_WITH_ARM", (0.0, 0.0, 0.0))
+        unmoved, same_elbow, same_wrist, _ = joints.arm_joints(swung, side, prepared.points)
+        monkeypatch.undo()
+        np.testing.assert_allclose(unmoved, anchor)
+        np.testing.assert_allclose(same_elbow, elbow)  # found from the anchor, not the marker
+        np.testing.assert_allclose(same_wrist, wrist)
+
+
 def test_arm_radius_and_limb_centre_of_a_whole_and_a_front_half_tube():
     from geomark.solid.joints import arm_radius, limb_centre
 

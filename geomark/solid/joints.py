@@ -152,6 +152,14 @@ SHOULDER_DROP = 0.0252
 #: joints worse).
 SHOULDER_ARM_ANGLE = 22.0
 SHOULDER_RAISED = 0.015
+#: That shoulder is the arm chain's anchor (the elbow and wrist constants
+#: were fitted with it). The shoulder marker moves on from it by
+#: SHOULDER_WITH_ARM (outwards, backwards, up; of stature) per unit of the
+#: sine of the upper arm's angle beyond SHOULDER_ARM_ANGLE, subtracted: the
+#: further the arm is raised, the further the joint lies inside, in front
+#: of and above the cues (the slopes of the anchor's error on the tune
+#: populations' 277 arms, whose error at 22 degrees is under 0.001).
+SHOULDER_WITH_ARM = (0.0078, -0.0054, -0.0034)
 #: The head marker (between the ears) from the head sphere's centre, of stature.
 HEAD_OFFSET = (0.0, 0.0, -0.008)
 
@@ -297,7 +305,8 @@ def arm_joints(parts, side, points):
     cloud, line, along = arm_centre_line(parts.arms[side], h)
     if len(line) < 6 or along[-1] < 0.2 * h:  # no arm, or too little of one
         return shoulder_centre(parts, side, points), None, None, ()
-    shoulder = shoulder_centre(parts, side, points, upper_arm_angle(cloud, line, along, side, h))
+    upper_arm_sin = upper_arm_angle(cloud, line, along, side, h)
+    shoulder = shoulder_centre(parts, side, points, upper_arm_sin)
     radius = arm_radius(cloud, line)
     if not parts.all_round:
         # a single view sees the front half of the arm, its pixels evenly
@@ -305,6 +314,7 @@ def arm_joints(parts, side, points):
         # the axis; the shoulder's top is seen from the front as well
         back = np.array([0.0, np.pi / 4 * radius, 0.0])
         line, shoulder = line + back, shoulder + back
+    marker = shoulder + _shoulder_with_arm(upper_arm_sin, side, h)
     # the elbow is looked for no nearer the arm's end than a hand's length
     hand_along = along[-1] - HAND_LENGTH * h
     elbow, elbow_along, step = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
@@ -314,7 +324,7 @@ def arm_joints(parts, side, points):
             line, along, shoulder, UPPER_ARM * h, 0.0, along[-1]
         )
     if step is None:
-        return shoulder, None, None, ()  # the arm seen ends short of its elbow
+        return marker, None, None, ()  # the arm seen ends short of its elbow
     # an elbow placed across a gap in the arm seen (a sparse single view) was not seen
     gaps = {"elbow", "wrist"} if step > FOREARM_GAP * h else set()
     from_shoulder, from_shoulder_along = elbow, elbow_along
@@ -327,7 +337,7 @@ def arm_joints(parts, side, points):
     )
     beyond = along >= elbow_along
     if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
-        return shoulder, elbow_joint, None, tuple(sorted(gaps))
+        return marker, elbow_joint, None, tuple(sorted(gaps))
     wrist, wrist_along, _ = _at_distance(
         line, along, from_shoulder, FOREARM * h, from_shoulder_along, along[-1]
     )
@@ -342,7 +352,16 @@ def arm_joints(parts, side, points):
     # (it ends short of them when the hand is lost against the thigh)
     if abs(hand_along - wrist_along) < AGREE * h:
         wrist = _on_line(line, along, HAND_WEIGHT * hand_along + (1 - HAND_WEIGHT) * wrist_along)
-    return shoulder, elbow_joint, wrist, tuple(sorted(gaps))
+    return marker, elbow_joint, wrist, tuple(sorted(gaps))
+
+
+def _shoulder_with_arm(upper_arm_sin, side, h):
+    """The shoulder marker's move from the chain's anchor (:data:`SHOULDER_WITH_ARM`)."""
+    if upper_arm_sin is None:
+        return np.zeros(3)
+    out, back, up = SHOULDER_WITH_ARM
+    beyond = upper_arm_sin - np.sin(np.radians(SHOULDER_ARM_ANGLE))
+    return -beyond * h * np.array([side * out, back, up])
 
 
 def _elbow_from_hand(line, along, elbow_along, hand_along, h):
