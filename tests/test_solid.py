@@ -489,24 +489,44 @@ def test_the_shoulder_marker_moves_with_the_arms_angle_and_the_chain_keeps_its_a
         arm = parts.arms[side]
         top = arm[np.argmax(arm[:, 2])]
         a = np.radians(-side * degrees)
-        turn = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+        c, s = np.cos(a), np.sin(a)
+        turn = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
         swung = dataclasses.replace(parts, arms=parts.arms | {side: (arm - top) @ turn.T + top})
         shoulder, elbow, wrist, _ = joints.arm_joints(swung, side, prepared.points)
         cloud, line, along = joints.arm_centre_line(swung.arms[side], h)
         sine = joints.upper_arm_angle(cloud, line, along, side, h)
-        anchor = joints.shoulder_centre(swung, side, prepared.points, sine)
-        move = shoulder - anchor
+        monkeypatch.setattr(joints, "SHOULDER_WITH_ARM", (0.0, 0.0, 0.0))
+        unmoved, same_elbow, same_wrist, _ = joints.arm_joints(swung, side, prepared.points)
+        monkeypatch.undo()
+        move = shoulder - unmoved
         # inwards, forwards and up for an arm raised beyond 22 degrees, the other way below
         beyond = sine - at_anchor
         assert np.sign(beyond) == np.sign(degrees) and abs(beyond) > 0.1
         assert side * move[0] * beyond < 0 and move[1] * beyond > 0 and move[2] * beyond > 0
         assert np.linalg.norm(move) < 0.01 * h
-        monkeypatch.setattr(joints, "SHOULDER_WITH_ARM", (0.0, 0.0, 0.0))
-        unmoved, same_elbow, same_wrist, _ = joints.arm_joints(swung, side, prepared.points)
-        monkeypatch.undo()
-        np.testing.assert_allclose(unmoved, anchor)
         np.testing.assert_allclose(same_elbow, elbow)  # found from the anchor, not the marker
         np.testing.assert_allclose(same_wrist, wrist)
+        # the anchor itself is left where the chain found it (only moved sideways, below)
+        anchor = joints.shoulder_centre(swung, side, prepared.points, sine)
+        np.testing.assert_allclose(unmoved[1:], anchor[1:])
+
+
+def test_shoulders_carried_sideways_over_the_trunks_midline_move_their_markers(sample_parts):
+    from geomark.solid.joints import SHOULDER_BAND, SHOULDER_LATERAL, shoulder_marker
+
+    prepared, parts = sample_parts
+    h = prepared.stature
+    # everything from just under the shoulder band up moved 30 mm to the left,
+    # the trunk's midline (read lower down) left where it was: a lean
+    leaning = prepared.points.copy()
+    leaning[leaning[:, 2] > SHOULDER_BAND[0] * h - 20.0, 0] += 30.0
+    for side in (1, -1):
+        anchor = np.array([parts.midline + side * 180.0, 0.0, 0.8 * h])
+        upright = shoulder_marker(parts, side, prepared.points, anchor, None)
+        leant = shoulder_marker(parts, side, leaning, anchor, None)
+        # the breadth read from the midline takes in 0.44 of the shift; the marker the rest
+        assert leant[0] - upright[0] == pytest.approx((1 - SHOULDER_LATERAL[1]) * 30.0, abs=3.0)
+        np.testing.assert_allclose(leant[1:], upright[1:])
 
 
 def test_arm_radius_and_limb_centre_of_a_whole_and_a_front_half_tube():

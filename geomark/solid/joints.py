@@ -160,6 +160,10 @@ SHOULDER_RAISED = 0.015
 #: of and above the cues (the slopes of the anchor's error on the tune
 #: populations' 277 arms, whose error at 22 degrees is under 0.001).
 SHOULDER_WITH_ARM = (0.0078, -0.0054, -0.0034)
+#: The anchor's lateral place is read from the trunk's midline; a sideways
+#: lean carries the shoulders over it. The breadth each side then takes in
+#: the shift, SHOULDER_LATERAL[1] of it, and the marker takes the rest from
+#: the middle of the shoulder band itself.
 #: The head marker (between the ears) from the head sphere's centre, of stature.
 HEAD_OFFSET = (0.0, 0.0, -0.008)
 
@@ -304,7 +308,8 @@ def arm_joints(parts, side, points):
     h = parts.stature
     cloud, line, along = arm_centre_line(parts.arms[side], h)
     if len(line) < 6 or along[-1] < 0.2 * h:  # no arm, or too little of one
-        return shoulder_centre(parts, side, points), None, None, ()
+        anchor = shoulder_centre(parts, side, points)
+        return shoulder_marker(parts, side, points, anchor, None), None, None, ()
     upper_arm_sin = upper_arm_angle(cloud, line, along, side, h)
     shoulder = shoulder_centre(parts, side, points, upper_arm_sin)
     radius = arm_radius(cloud, line)
@@ -314,7 +319,7 @@ def arm_joints(parts, side, points):
         # the axis; the shoulder's top is seen from the front as well
         back = np.array([0.0, np.pi / 4 * radius, 0.0])
         line, shoulder = line + back, shoulder + back
-    marker = shoulder + _shoulder_with_arm(upper_arm_sin, side, h)
+    marker = shoulder_marker(parts, side, points, shoulder, upper_arm_sin)
     # the elbow is looked for no nearer the arm's end than a hand's length
     hand_along = along[-1] - HAND_LENGTH * h
     elbow, elbow_along, step = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
@@ -355,13 +360,28 @@ def arm_joints(parts, side, points):
     return marker, elbow_joint, wrist, tuple(sorted(gaps))
 
 
-def _shoulder_with_arm(upper_arm_sin, side, h):
-    """The shoulder marker's move from the chain's anchor (:data:`SHOULDER_WITH_ARM`)."""
-    if upper_arm_sin is None:
-        return np.zeros(3)
-    out, back, up = SHOULDER_WITH_ARM
-    beyond = upper_arm_sin - np.sin(np.radians(SHOULDER_ARM_ANGLE))
-    return -beyond * h * np.array([side * out, back, up])
+def shoulder_marker(parts, side, points, anchor, upper_arm_sin):
+    """The shoulder joint centre from the arm chain's ``anchor``
+    (:func:`shoulder_centre`): moved with the upper arm's angle
+    (:data:`SHOULDER_WITH_ARM`; not when ``upper_arm_sin`` is None) and,
+    sideways, with the shoulder band's own middle."""
+    h = parts.stature
+    band = _shoulder_band(points, h)
+    move = np.zeros(3)
+    if len(band) > 10:
+        low, high = np.quantile(band[:, 0], [0.01, 0.99])
+        move[0] = (1.0 - SHOULDER_LATERAL[1]) * ((low + high) / 2 - parts.midline)
+    if upper_arm_sin is not None:
+        out, back, up = SHOULDER_WITH_ARM
+        beyond = upper_arm_sin - np.sin(np.radians(SHOULDER_ARM_ANGLE))
+        move -= beyond * h * np.array([side * out, back, up])
+    return anchor + move
+
+
+def _shoulder_band(points, h):
+    """The body's points in :data:`SHOULDER_BAND` of stature."""
+    z = points[:, 2]
+    return points[(z > SHOULDER_BAND[0] * h) & (z < SHOULDER_BAND[1] * h)]
 
 
 def _elbow_from_hand(line, along, elbow_along, hand_along, h):
@@ -516,7 +536,7 @@ def shoulder_centre(parts, side, points, upper_arm_sin=None):
     """
     h = parts.stature
     z = points[:, 2]
-    band = points[(z > SHOULDER_BAND[0] * h) & (z < SHOULDER_BAND[1] * h)]
+    band = _shoulder_band(points, h)
     outward = side * (band[:, 0] - parts.midline)
     breadth = np.quantile(outward[outward > 0], 0.99) if (outward > 0).sum() > 5 else 0.2 * h
     raised = (
