@@ -725,6 +725,29 @@ def test_a_forearm_not_followed_gives_an_inferred_wrist_only(sample_parts):
     assert elbow[2] - wrist[2] == pytest.approx(0.179 * h)
 
 
+def test_a_forearm_seen_short_of_its_length_carries_the_wrist_on_along_it(sample_parts):
+    from geomark.solid.joints import arm_centre_line
+
+    prepared, parts = sample_parts
+    h = prepared.stature
+    before, _ = joint_markers(parts, prepared.points)
+    elbow, wrist = (before[MARKER_NAMES.index(f"left_{j}")] for j in ("elbow", "wrist"))
+    # the arm cut off at 0.9 of the way from its elbow to its wrist, and the
+    # last of it (the cut's slab) moved 60 mm in towards the body: the end of
+    # a forearm lost against the hip, where the line turns off the arm
+    arm = parts.arms[1]
+    cut_z = elbow[2] - 0.9 * (elbow[2] - wrist[2])
+    kept = arm[arm[:, 2] > cut_z].copy()
+    kept[kept[:, 2] < cut_z + 15.0, 0] -= 60.0
+    short = dataclasses.replace(parts, arms={1: kept, -1: parts.arms[-1]})
+    markers, flags = joint_markers(short, prepared.points)
+    assert FLAG_INFERRED in flags["left_wrist"] and not flags["left_elbow"]
+    moved = markers[MARKER_NAMES.index("left_wrist")]
+    # near the whole arm's wrist, not at the line's turned-off end (111 mm from it)
+    end = arm_centre_line(kept, h)[1][-1]
+    assert np.linalg.norm(moved - wrist) < 0.025 * h < 0.5 * np.linalg.norm(end - wrist)
+
+
 def test_a_wrist_beyond_a_gap_in_the_forearm_is_flagged(sample_parts):
     prepared, parts = sample_parts
     markers, flags = joint_markers(parts, prepared.points)

@@ -130,6 +130,11 @@ ELBOW_FROM_HAND = 0.3
 #: middle of the forearm removed, every one more than 100 mm off among them.
 FOREARM_SEEN = 0.8
 FOREARM_GAP = 0.05
+#: A forearm seen for less than its length has its wrist placed on along
+#: the forearm's main direction, read without the last FOREARM_END of
+#: stature of its line (two 15 mm steps), where the line can turn off the
+#: arm as its end is lost against the hip (tune: 5 wrists, 41.6 -> 32.2 mm).
+FOREARM_END = 0.02
 #: Pieces of an arm (on a grid of STRAY_CELL mm) holding less than
 #: STRAY_SHARE of its points are stray returns, not arm: one above the arm
 #: would start its centre line.
@@ -343,9 +348,18 @@ def arm_joints(parts, side, points):
     beyond = along >= elbow_along
     if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
         return marker, elbow_joint, None, tuple(sorted(gaps))
-    wrist, wrist_along, _ = _at_distance(
+    wrist, wrist_along, step = _at_distance(
         line, along, from_shoulder, FOREARM * h, from_shoulder_along, along[-1]
     )
+    if step is None:
+        # the forearm seen ends short of a forearm's length (its end lost
+        # against the hip): the wrist goes on along its main direction, a
+        # guess beyond what was seen
+        last = max(along[-1] - FOREARM_END * h, from_shoulder_along + FOREARM_END * h)
+        seen = (along >= from_shoulder_along) & (along <= last)
+        wrist = _along_the_forearm(line[seen], from_shoulder, FOREARM * h)
+        wrist_along = from_shoulder_along + FOREARM * h
+        gaps.add("wrist")
     forearm = line[(along >= elbow_along) & (along <= wrist_along)]
     if _largest_step(forearm) > FOREARM_GAP * h:
         gaps.add("wrist")
@@ -398,6 +412,15 @@ def _elbow_from_hand(line, along, elbow_along, hand_along, h):
     if step is None or abs(back_along - elbow_along) >= AGREE * h:
         return elbow_along
     return ELBOW_FROM_HAND * back_along + (1 - ELBOW_FROM_HAND) * elbow_along
+
+
+def _along_the_forearm(forearm, elbow, length):
+    """The point ``length`` from ``elbow`` along the main direction of the
+    ``forearm``'s line points, from its start towards its end."""
+    u = np.linalg.svd(forearm - forearm.mean(axis=0), full_matrices=False)[2][0]
+    if u @ (forearm[-1] - forearm[0]) < 0:
+        u = -u
+    return elbow + length * u
 
 
 def _on_line(line, along, at):
