@@ -187,8 +187,9 @@ def joint_markers(parts, points):
     (13, 3) float, dict of str to list of str
         Markers in :data:`~geomark.markers.MARKER_NAMES` order and their
         flags: ``"inferred"`` for an elbow (wrist) placed straight below the
-        shoulder (elbow) when the arm (forearm) was not found, ``"not_found"`` (and nan)
-        where a part was missing altogether.
+        shoulder (elbow) when the arm (forearm) was not found, across a gap
+        in the arm seen, or (a wrist) beyond the end of the forearm seen;
+        ``"not_found"`` (and nan) where a part was missing altogether.
     """
     h = parts.stature
     out = dict.fromkeys(MARKER_NAMES, np.full(3, np.nan))
@@ -308,8 +309,9 @@ def hip_centre(parts, side, z):
 def arm_joints(parts, side, points):
     """Shoulder, elbow and wrist of one arm, and which of the elbow and wrist
     were placed across a gap in the arm (a part of it not seen: the upper arm
-    for both, the forearm for the wrist); elbow and wrist None when the arm
-    was not found, the wrist None when the forearm was not."""
+    for both, the forearm for the wrist) or, the wrist, beyond the end of the
+    forearm seen; elbow and wrist None when the arm was not found, the wrist
+    None when the forearm was not."""
     h = parts.stature
     cloud, line, along = arm_centre_line(parts.arms[side], h)
     if len(line) < 6 or along[-1] < 0.2 * h:  # no arm, or too little of one
