@@ -45,6 +45,7 @@ SIDES = ("left", "right")
 FLAG_INFERRED = "inferred"  # not seen: placed from the other side or neighbours
 FLAG_OUTSIDE_HULL = "outside_hull"  # the 2-D estimate lies outside the alpha hull
 FLAG_DEPTH_FALLBACK = "depth_fallback"  # depth not measured near the marker
+FLAG_CUES_DISAGREE = "cues_disagree"  # two independent cues for the marker disagree
 
 
 def side_sign(side):

@@ -10,7 +10,7 @@ from geomark.errors import NotAHumanScanError
 from geomark.estimate import DEFAULT_METHOD, METHODS, Geomark, estimate_markers
 from geomark.evaluate import marker_errors
 from geomark.io import Scan, read_landmarks, read_scan
-from geomark.markers import FLAG_INFERRED, MARKER_NAMES
+from geomark.markers import FLAG_CUES_DISAGREE, FLAG_INFERRED, MARKER_NAMES
 from geomark.pipeline import SolidStages
 from geomark.preprocess import connected_pieces as blobs
 from geomark.preprocess import prepare_scan
@@ -671,6 +671,33 @@ def test_wrist_and_elbow_follow_the_fingertips(sample_parts):
     # the elbow a forearm back from that wrist is weighed in (0.3) too
     j = MARKER_NAMES.index("left_elbow")
     assert 1.5 < (after[j] - before[j]) @ u < 15.0
+
+
+def test_a_wrist_whose_fingertips_disagree_with_its_elbow_keeps_its_place_and_is_flagged(
+    sample_parts,
+):
+    from geomark.solid.joints import AGREE, arm_centre_line
+
+    prepared, parts = sample_parts
+    before, flags = joint_markers(parts, prepared.points)
+    assert FLAG_CUES_DISAGREE not in flags["left_wrist"]
+    arm = parts.arms[1]
+    _, line, _ = arm_centre_line(arm, prepared.stature)
+    u = (line[-1] - line[-4]) / np.linalg.norm(line[-1] - line[-4])
+    # the hand drawn out by more than AGREE: the last 40 mm copied on in 30 mm steps
+    end = arm[(arm - line[-1]) @ u > -40.0]
+    reach = 30.0 * np.ceil(AGREE * prepared.stature / 30.0 + 1)
+    drawn_out = [end + step * u for step in np.arange(30.0, reach + 1.0, 30.0)]
+    longer = dataclasses.replace(
+        parts, arms={1: np.concatenate([arm, *drawn_out]), -1: parts.arms[-1]}
+    )
+    after, flags = joint_markers(longer, prepared.points)
+    i = MARKER_NAMES.index("left_wrist")
+    assert FLAG_CUES_DISAGREE in flags["left_wrist"]
+    # the wrist a forearm from the elbow stands, no longer weighed with the
+    # fingertips': not pulled after them (they moved on by over AGREE)
+    assert (after[i] - before[i]) @ u < 0.0
+    assert not flags["left_elbow"] and not flags["right_wrist"]
 
 
 def test_hips_follow_a_pelvis_moved_sideways_under_the_trunk(sample_parts):

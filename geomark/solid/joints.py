@@ -29,7 +29,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 
-from ..markers import MARKER_NAMES
+from ..markers import FLAG_CUES_DISAGREE, FLAG_INFERRED, MARKER_NAMES
 from ..preprocess import connected_pieces
 from .parts import MAX_LIMB_WIDTH, centre_line
 from .sections import circle_centre, group_quantile, sphere_fit
@@ -189,7 +189,10 @@ def joint_markers(parts, points):
         flags: ``"inferred"`` for an elbow (wrist) placed straight below the
         shoulder (elbow) when the arm (forearm) was not found, across a gap
         in the arm seen, or (a wrist) beyond the end of the forearm seen;
-        ``"not_found"`` (and nan) where a part was missing altogether.
+        ``"cues_disagree"`` for a wrist whose two cues, a forearm from the
+        elbow and a hand back from the fingertips, disagree
+        (:func:`arm_joints`); ``"not_found"`` (and nan) where a part was
+        missing altogether.
     """
     h = parts.stature
     out = dict.fromkeys(MARKER_NAMES, np.full(3, np.nan))
@@ -206,18 +209,18 @@ def joint_markers(parts, points):
     hip_z = hip_height(parts, points, np.mean([out["left_knee"][2], out["right_knee"][2]]))
     for side, name in ((1, "left"), (-1, "right")):
         out[f"{name}_hip"] = hip_centre(parts, side, hip_z)
-        shoulder, elbow, wrist, across_gap = arm_joints(parts, side, points)
-        for joint in across_gap:
-            flags[f"{name}_{joint}"].append("inferred")
+        shoulder, elbow, wrist, arm_flags = arm_joints(parts, side, points)
+        for joint, joint_flags in arm_flags.items():
+            flags[f"{name}_{joint}"].extend(joint_flags)
         if elbow is None:
             # no arm to follow: hanging straight down from the shoulder
             elbow = shoulder - np.array([0.0, 0.0, UPPER_ARM * h])
-            flags[f"{name}_elbow"].append("inferred")
+            flags[f"{name}_elbow"].append(FLAG_INFERRED)
         if wrist is None:
             # no forearm followed (lost against the body): straight down
             wrist = elbow - np.array([0.0, 0.0, FOREARM * h])
-            if "wrist" not in across_gap:
-                flags[f"{name}_wrist"].append("inferred")
+            if FLAG_INFERRED not in arm_flags.get("wrist", ()):
+                flags[f"{name}_wrist"].append(FLAG_INFERRED)
         out.update({f"{name}_shoulder": shoulder, f"{name}_elbow": elbow, f"{name}_wrist": wrist})
     out["head"] = head_centre(parts)
     for name, point in out.items():
@@ -307,16 +310,20 @@ def hip_centre(parts, side, z):
 
 
 def arm_joints(parts, side, points):
-    """Shoulder, elbow and wrist of one arm, and which of the elbow and wrist
-    were placed across a gap in the arm (a part of it not seen: the upper arm
-    for both, the forearm for the wrist) or, the wrist, beyond the end of the
-    forearm seen; elbow and wrist None when the arm was not found, the wrist
-    None when the forearm was not."""
+    """Shoulder, elbow and wrist of one arm, and the flags of the elbow and
+    wrist (a dict of ``"elbow"`` / ``"wrist"`` to a tuple of flags):
+    ``inferred`` where one was placed across a gap in the arm (a part of it
+    not seen: the upper arm for both, the forearm for the wrist) or, the
+    wrist, beyond the end of the forearm seen; ``cues_disagree`` where the
+    wrist a forearm from the elbow and the one a hand's length back from
+    the fingertips are :data:`AGREE` or more apart along the line. Elbow
+    and wrist are None when the arm was not found, the wrist None when the
+    forearm was not."""
     h = parts.stature
     cloud, line, along = arm_centre_line(parts.arms[side], h)
     if len(line) < 6 or along[-1] < 0.2 * h:  # no arm, or too little of one
         anchor = shoulder_centre(parts, side, points)
-        return shoulder_marker(parts, side, points, anchor, None), None, None, ()
+        return shoulder_marker(parts, side, points, anchor, None), None, None, {}
     upper_arm_sin = upper_arm_angle(cloud, line, along, side, h)
     shoulder = shoulder_centre(parts, side, points, upper_arm_sin)
     radius = arm_radius(cloud, line)
@@ -336,9 +343,10 @@ def arm_joints(parts, side, points):
             line, along, shoulder, UPPER_ARM * h, 0.0, along[-1]
         )
     if step is None:
-        return marker, None, None, ()  # the arm seen ends short of its elbow
+        return marker, None, None, {}  # the arm seen ends short of its elbow
     # an elbow placed across a gap in the arm seen (a sparse single view) was not seen
     gaps = {"elbow", "wrist"} if step > FOREARM_GAP * h else set()
+    flags = {"elbow": set(), "wrist": set()}
     from_shoulder, from_shoulder_along = elbow, elbow_along
     elbow_along = _elbow_from_hand(line, along, elbow_along, hand_along, h)
     elbow = _on_line(line, along, elbow_along)
@@ -349,7 +357,7 @@ def arm_joints(parts, side, points):
     )
     beyond = along >= elbow_along
     if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
-        return marker, elbow_joint, None, tuple(sorted(gaps))
+        return marker, elbow_joint, None, _joint_flags(gaps, flags)
     wrist, wrist_along, step = _at_distance(
         line, along, from_shoulder, FOREARM * h, from_shoulder_along, along[-1]
     )
@@ -373,7 +381,19 @@ def arm_joints(parts, side, points):
     # (it ends short of them when the hand is lost against the thigh)
     if abs(hand_along - wrist_along) < AGREE * h:
         wrist = _on_line(line, along, HAND_WEIGHT * hand_along + (1 - HAND_WEIGHT) * wrist_along)
-    return marker, elbow_joint, wrist, tuple(sorted(gaps))
+    else:
+        # the wrist from the elbow stands (on tune it is the nearer of the
+        # two 9 times in 10 when they disagree), but one of the two chains,
+        # shoulder-elbow-wrist or fingertips-wrist, went wrong
+        flags["wrist"].add(FLAG_CUES_DISAGREE)
+    return marker, elbow_joint, wrist, _joint_flags(gaps, flags)
+
+
+def _joint_flags(gaps, flags):
+    """Per joint, its flags as a sorted tuple: ``inferred`` for those in ``gaps``."""
+    for joint in gaps:
+        flags[joint].add(FLAG_INFERRED)
+    return {joint: tuple(sorted(f)) for joint, f in flags.items() if f}
 
 
 def shoulder_marker(parts, side, points, anchor, upper_arm_sin):
