@@ -700,6 +700,34 @@ def test_a_wrist_whose_fingertips_disagree_with_its_elbow_keeps_its_place_and_is
     assert not flags["left_elbow"] and not flags["right_wrist"]
 
 
+def test_a_piece_of_the_thigh_beyond_the_hand_does_not_move_the_wrist(sample_parts):
+    from geomark.solid.joints import HAND_LENGTH, arm_centre_line
+
+    prepared, parts = sample_parts
+    h = prepared.stature
+    before, flags = joint_markers(parts, prepared.points)
+    arm = parts.arms[1]
+    _, line, _ = arm_centre_line(arm, h)
+    # a slab of the thigh's side, a hand and a half below and behind the
+    # fingertips; small (3 %), so the line samples the arm's own points as before
+    rng = np.random.default_rng(3)
+    piece = (
+        line[-1]
+        + np.array([0.0, 60.0, -1.5 * HAND_LENGTH * h])
+        + rng.uniform([-30.0, -40.0, -15.0], [30.0, 40.0, 15.0], (len(arm) // 30, 3))
+    )
+    with_thigh = dataclasses.replace(
+        parts, arms={1: np.concatenate([arm, piece]), -1: parts.arms[-1]}
+    )
+    _, reaching = arm_centre_line(with_thigh.arms[1], h)[:2]
+    assert np.linalg.norm(reaching[-1] - piece.mean(axis=0)) < 60.0  # the line does run on to it
+    after, after_flags = joint_markers(with_thigh, prepared.points)
+    for name in ("left_elbow", "left_wrist"):
+        i = MARKER_NAMES.index(name)
+        assert np.linalg.norm(after[i] - before[i]) < 1.0
+        assert after_flags[name] == flags[name]
+
+
 def test_hips_follow_a_pelvis_moved_sideways_under_the_trunk(sample_parts):
     from geomark.solid.joints import hip_centre
 

@@ -334,6 +334,7 @@ def arm_joints(parts, side, points):
         back = np.array([0.0, np.pi / 4 * radius, 0.0])
         line, shoulder = line + back, shoulder + back
     marker = shoulder_marker(parts, side, points, shoulder, upper_arm_sin)
+    cloud, line, along = _ending_at_the_hand(cloud, line, along, shoulder, h)
     # the elbow is looked for no nearer the arm's end than a hand's length
     hand_along = along[-1] - HAND_LENGTH * h
     elbow, elbow_along, step = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
@@ -387,6 +388,35 @@ def arm_joints(parts, side, points):
         # shoulder-elbow-wrist or fingertips-wrist, went wrong
         flags["wrist"].add(FLAG_CUES_DISAGREE)
     return marker, elbow_joint, wrist, _joint_flags(gaps, flags)
+
+
+def _ending_at_the_hand(cloud, line, along, shoulder, h):
+    """The arm's points and centre line without what the line reaches across
+    a jump after the hand: a piece of the thigh or the hip taken with the
+    arm, which moved the line's end, and with it the fingertips' wrist and
+    elbow, off the hand (tune population: 11 wrists and elbows better by
+    5-46 mm, 5 worse by 1-6; the mean 12.86 -> 12.75 mm).
+
+    The hand was seen when the line runs on for half a hand's length past
+    the wrist (a forearm from the elbow, an upper arm from the shoulder,
+    both reached without a gap); a jump is a step longer than a hand
+    (:data:`HAND_LENGTH`): the same hand cannot lie beyond it. Shorter
+    jumps within a ragged hand are kept (tune: cut at 0.05 of stature, one
+    wrist went from 8 to 72 mm)."""
+    elbow, elbow_along, step = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, along[-1])
+    if step is None or step > FOREARM_GAP * h:
+        return cloud, line, along
+    _, wrist_along, step = _at_distance(line, along, elbow, FOREARM * h, elbow_along, along[-1])
+    if step is None or step > FOREARM_GAP * h:
+        return cloud, line, along
+    steps = np.linalg.norm(np.diff(line, axis=0), axis=1)
+    beyond_the_hand = along[:-1] >= wrist_along + HAND_LENGTH / 2 * h
+    jumps = np.flatnonzero((steps > HAND_LENGTH * h) & beyond_the_hand)
+    if not len(jumps):
+        return cloud, line, along
+    keep = jumps[0] + 1
+    nearest, _ = _by_line_point(cloud, line)
+    return cloud[nearest < keep], line[:keep], along[:keep]
 
 
 def _joint_flags(gaps, flags):
