@@ -803,17 +803,23 @@ def test_a_forearm_seen_short_of_its_length_carries_the_wrist_on_along_it(sample
     assert np.linalg.norm(moved - wrist) < 0.025 * h < 0.5 * np.linalg.norm(end - wrist)
 
 
-def test_a_wrist_beyond_a_gap_in_the_forearm_is_flagged(sample_parts):
+@pytest.mark.parametrize(
+    "unseen",
+    [(0.3, 0.8), (0.75, 1.12)],
+    ids=["the forearm's middle", "round the wrist, the hand seen beyond"],
+)
+def test_a_wrist_beyond_or_across_a_gap_in_the_forearm_is_flagged(sample_parts, unseen):
     prepared, parts = sample_parts
     markers, flags = joint_markers(parts, prepared.points)
     assert not flags["left_wrist"]
     elbow, wrist = (markers[MARKER_NAMES.index(f"left_{j}")] for j in ("elbow", "wrist"))
-    # the middle half of the forearm not seen (the yardstick's "forearm" case)
+    # a stretch of the forearm not seen (the middle: the yardstick's "forearm"
+    # case), as fractions of the way from the elbow to the wrist
     arm = parts.arms[1]
-    t = np.clip((arm - elbow) @ (wrist - elbow) / np.sum((wrist - elbow) ** 2), 0, 1)
-    off = np.linalg.norm(arm - elbow - t[:, None] * (wrist - elbow), axis=1)
+    t = (arm - elbow) @ (wrist - elbow) / np.sum((wrist - elbow) ** 2)
+    off = np.linalg.norm(arm - elbow - np.clip(t, 0, 1)[:, None] * (wrist - elbow), axis=1)
     cut = dataclasses.replace(
-        parts, arms={1: arm[~((t > 0.3) & (t < 0.8) & (off < 60))], -1: parts.arms[-1]}
+        parts, arms={1: arm[~((t > unseen[0]) & (t < unseen[1]) & (off < 60))], -1: parts.arms[-1]}
     )
     _, flags = joint_markers(cut, prepared.points)
     assert FLAG_INFERRED in flags["left_wrist"] and FLAG_INFERRED not in flags["left_elbow"]

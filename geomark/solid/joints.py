@@ -124,8 +124,9 @@ FOREARM = 0.179
 ELBOW_FROM_HAND = 0.3
 #: A forearm was followed when the centre line reaches this share of its
 #: length beyond the elbow; else the wrist is inferred. A wrist whose centre
-#: line jumps more than FOREARM_GAP of stature on its way from the elbow (a
-#: part of the forearm not seen) is flagged inferred too: on the tune
+#: line jumps more than FOREARM_GAP of stature on its way from the elbow, or
+#: that lies on such a jump (a part of the forearm not seen), is flagged
+#: inferred too: on the tune
 #: population that flags 2 of 40 clean left wrists and 39 of 40 with the
 #: middle of the forearm removed, every one more than 100 mm off among them.
 FOREARM_SEEN = 0.8
@@ -371,8 +372,10 @@ def arm_joints(parts, side, points):
         wrist = _along_the_forearm(line[seen], from_shoulder, FOREARM * h)
         wrist_along = from_shoulder_along + FOREARM * h
         gaps.add("wrist")
+    # a wrist placed on a jump of the line, or beyond one, was not seen
+    on_a_jump = step is not None and step > FOREARM_GAP * h
     forearm = line[(along >= elbow_along) & (along <= wrist_along)]
-    if _largest_step(forearm) > FOREARM_GAP * h:
+    if on_a_jump or _largest_step(forearm) > FOREARM_GAP * h:
         gaps.add("wrist")
     narrowest = wrist_section(along, section_radii(cloud, line), h)
     if narrowest is not None and abs(along[narrowest] - wrist_along) < AGREE * h:
