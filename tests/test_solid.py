@@ -650,6 +650,25 @@ def test_an_arm_seen_only_at_its_top_and_its_hand_has_an_inferred_elbow(sample_p
     assert elbow[2] < shoulder[2] - 0.1 * h  # below the shoulder, not on its top
 
 
+def test_an_arm_seen_only_below_its_elbow_has_an_inferred_elbow(sample_parts):
+    from geomark.solid.joints import UPPER_ARM
+
+    prepared, parts = sample_parts
+    markers, flags = joint_markers(parts, prepared.points)
+    assert not flags["left_elbow"]
+    shoulder = markers[MARKER_NAMES.index("left_shoulder")]
+    # the upper arm lost in the trunk (a heavy body, the arm against its side):
+    # the arm's points start 20 mm beyond the elbow's distance from the shoulder
+    arm = parts.arms[1]
+    lower = arm[np.linalg.norm(arm - shoulder, axis=1) > UPPER_ARM * prepared.stature + 20.0]
+    _, flags = joint_markers(
+        dataclasses.replace(parts, arms={1: lower, -1: parts.arms[-1]}), prepared.points
+    )
+    assert FLAG_INFERRED in flags["left_elbow"]
+    assert FLAG_INFERRED not in flags["left_wrist"]  # the forearm itself was seen
+    assert not flags["right_elbow"]
+
+
 def test_wrist_and_elbow_follow_the_fingertips(sample_parts):
     from geomark.solid.joints import arm_centre_line
 

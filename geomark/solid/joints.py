@@ -189,7 +189,8 @@ def joint_markers(parts, points):
         Markers in :data:`~geomark.markers.MARKER_NAMES` order and their
         flags: ``"inferred"`` for an elbow (wrist) placed straight below the
         shoulder (elbow) when the arm (forearm) was not found, across a gap
-        in the arm seen, or (a wrist) beyond the end of the forearm seen;
+        in the arm seen, (an elbow) at the top of an arm seen only below it,
+        or (a wrist) beyond the end of the forearm seen;
         ``"cues_disagree"`` for a wrist whose two cues, a forearm from the
         elbow and a hand back from the fingertips, disagree
         (:func:`arm_joints`); ``"not_found"`` (and nan) where a part was
@@ -314,8 +315,9 @@ def arm_joints(parts, side, points):
     """Shoulder, elbow and wrist of one arm, and the flags of the elbow and
     wrist (a dict of ``"elbow"`` / ``"wrist"`` to a tuple of flags):
     ``inferred`` where one was placed across a gap in the arm (a part of it
-    not seen: the upper arm for both, the forearm for the wrist) or, the
-    wrist, beyond the end of the forearm seen; ``cues_disagree`` where the
+    not seen: the upper arm for both, the forearm for the wrist), the
+    elbow at the top of an arm seen only below it, or the wrist beyond the
+    end of the forearm seen; ``cues_disagree`` where the
     wrist a forearm from the elbow and the one a hand's length back from
     the fingertips are :data:`AGREE` or more apart along the line. Elbow
     and wrist are None when the arm was not found, the wrist None when the
@@ -346,8 +348,13 @@ def arm_joints(parts, side, points):
         )
     if step is None:
         return marker, None, None, {}  # the arm seen ends short of its elbow
-    # an elbow placed across a gap in the arm seen (a sparse single view) was not seen
-    gaps = {"elbow", "wrist"} if step > FOREARM_GAP * h else set()
+    # an elbow placed across a gap in the arm seen (a sparse single view) was
+    # not seen; nor was one at the arm's top, already an upper arm from the
+    # shoulder (the upper arm lost in the trunk): it is the top of the forearm
+    if step > FOREARM_GAP * h:
+        gaps = {"elbow", "wrist"}
+    else:
+        gaps = {"elbow"} if step == 0.0 else set()
     flags = {"elbow": set(), "wrist": set()}
     from_shoulder, from_shoulder_along = elbow, elbow_along
     elbow_along = _elbow_from_hand(line, along, elbow_along, hand_along, h)
