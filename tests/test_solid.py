@@ -618,6 +618,30 @@ def test_a_single_front_view_still_gives_every_marker(sample):
     assert errors.mean() < 35.0, dict(zip(MARKER_NAMES, errors.round(1)))
 
 
+def test_a_single_views_ankles_go_further_back_than_its_knees(sample_parts):
+    # the front halves of the sections are centred in front of the axis; the
+    # ankles' sections, deeper behind (the Achilles tendon), more so
+    from geomark.solid.joints import ANKLE_READ
+
+    prepared, parts = sample_parts
+    all_round, _ = joint_markers(parts, prepared.points)
+    front, _ = joint_markers(dataclasses.replace(parts, all_round=False), prepared.points)
+    h = prepared.stature
+    for joint in ("ankle", "knee"):
+        for side, name in ((1, "left"), (-1, "right")):
+            i = MARKER_NAMES.index(f"{name}_{joint}")
+            leg = parts.legs[side]
+            read = all_round[i, 2] + (ANKLE_READ * h if joint == "ankle" else 0.0)
+            radius = np.median(leg[np.abs(leg[:, 0] - read) <= 0.02 * h, 3])
+            back = (front[i, 1] - all_round[i, 1]) / radius
+            assert np.allclose(front[i, [0, 2]], all_round[i, [0, 2]])
+            assert (0.3 < back < 0.4) if joint == "ankle" else (0.1 < back < 0.3), (
+                name,
+                joint,
+                back,
+            )
+
+
 def test_an_arm_too_short_to_follow_is_inferred_straight_below_the_shoulder(sample_parts):
     prepared, parts = sample_parts
     stump = parts.arms[1][parts.arms[1][:, 2] > 0.72 * prepared.stature]  # the upper arm's top

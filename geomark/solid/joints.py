@@ -55,7 +55,13 @@ KNEE_BACK = 0.3
 ANKLE_BACK = -0.33
 #: ... and, seen from the front only, this much further back (tune population:
 #: the single views' knees and ankles came out 7-9 mm in front, as on report).
+#: The ankles, read higher than the malleoli where the section is deeper
+#: behind (the Achilles tendon) than a circle through its front, need more:
+#: with 0.2 they were still 4.7 mm in front on tune's 35 single views and
+#: 5.3 on report's 80; 0.35 took tune's from 8.3 to 7.0 mm (0.3 and 0.4:
+#: 7.2, 7.0) and report's from 8.9 to 7.2.
 SINGLE_VIEW_LEG_BACK = 0.2
+SINGLE_VIEW_ANKLE_BACK = 0.35
 #: Hip joint centre height, without a back to read: HIP_HEIGHT[0] * stature
 #: + HIP_HEIGHT[1] * the knees' mean height. In ANSUR II's 6,068 adults
 #: trochanterion height is 0.2162 stature + 1.0598 lateral femoral
@@ -202,10 +208,11 @@ def joint_markers(parts, points):
     # a single view's circle fits centre the front halves of the leg's
     # sections, which are flatter than circles: the centres come out in front
     view = 0.0 if parts.all_round else SINGLE_VIEW_LEG_BACK
+    ankle_view = 0.0 if parts.all_round else SINGLE_VIEW_ANKLE_BACK
     for side, name in ((1, "left"), (-1, "right")):
         leg = parts.legs[side]
         out[f"{name}_ankle"] = _leg_joint(
-            leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK + view, h
+            leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK + ankle_view, h
         )
         out[f"{name}_knee"] = _leg_joint(leg, knee_height(leg, h), 0.0, KNEE_BACK + view, h)
     hip_z = hip_height(parts, points, np.mean([out["left_knee"][2], out["right_knee"][2]]))
