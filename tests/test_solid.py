@@ -495,7 +495,8 @@ def test_the_shoulder_marker_moves_with_the_arms_angle_and_the_chain_keeps_its_a
         shoulder, elbow, wrist, _ = joints.arm_joints(swung, side, prepared.points)
         cloud, line, along = joints.arm_centre_line(swung.arms[side], h)
         sine = joints.upper_arm_angle(cloud, line, along, side, h)
-        monkeypatch.setattr(joints, "SHOULDER_WITH_ARM", (0.0, 0.0, 0.0))
+        monkeypatch.setattr(joints, "SHOULDER_WITH_ARM", (0.0, 0.0))
+        monkeypatch.setattr(joints, "MARKER_LATERAL", joints.MARKER_LATERAL[:2] + (0.0,))
         unmoved, same_elbow, same_wrist, _ = joints.arm_joints(swung, side, prepared.points)
         monkeypatch.undo()
         move = shoulder - unmoved
@@ -512,21 +513,44 @@ def test_the_shoulder_marker_moves_with_the_arms_angle_and_the_chain_keeps_its_a
 
 
 def test_shoulders_carried_sideways_over_the_trunks_midline_move_their_markers(sample_parts):
-    from geomark.solid.joints import SHOULDER_BAND, SHOULDER_LATERAL, shoulder_marker
+    from geomark.solid.joints import BAND_BELOW_TOP, SHOULDER_DROP, shoulder_marker
 
     prepared, parts = sample_parts
     h = prepared.stature
-    # everything from just under the shoulder band up moved 30 mm to the left,
-    # the trunk's midline (read lower down) left where it was: a lean
+    anchor_z = 0.8 * h
+    # everything from just under the band below the shoulder's top up moved
+    # 30 mm to the left, the trunk's midline (read lower down) left where it
+    # was: a lean
+    band_bottom = anchor_z + (SHOULDER_DROP - BAND_BELOW_TOP[0]) * h
     leaning = prepared.points.copy()
-    leaning[leaning[:, 2] > SHOULDER_BAND[0] * h - 20.0, 0] += 30.0
+    leaning[leaning[:, 2] > band_bottom - 20.0, 0] += 30.0
     for side in (1, -1):
-        anchor = np.array([parts.midline + side * 180.0, 0.0, 0.8 * h])
+        anchor = np.array([parts.midline + side * 180.0, 0.0, anchor_z])
         upright = shoulder_marker(parts, side, prepared.points, anchor, None)
         leant = shoulder_marker(parts, side, leaning, anchor, None)
-        # the breadth read from the midline takes in 0.44 of the shift; the marker the rest
-        assert leant[0] - upright[0] == pytest.approx((1 - SHOULDER_LATERAL[1]) * 30.0, abs=3.0)
+        # the band's breadth and middle both move; the marker goes with them
+        assert leant[0] - upright[0] == pytest.approx(30.0, abs=3.0)
         np.testing.assert_allclose(leant[1:], upright[1:])
+
+
+def test_a_shrugged_shoulder_reads_its_breadth_below_its_own_top(sample_parts):
+    from geomark.solid.joints import shoulder_marker
+
+    prepared, parts = sample_parts
+    h = prepared.stature
+    for side in (1, -1):
+        anchor = np.array([parts.midline + side * 180.0, 0.0, 0.8 * h])
+        marker = shoulder_marker(parts, side, prepared.points, anchor, None)
+        # the shoulder's top 40 mm higher (the anchor with it), the body below
+        # as it was: the marker is read from a band 40 mm higher, over the
+        # shoulder's narrower top, not from where it was
+        raised = shoulder_marker(parts, side, prepared.points, anchor + [0.0, 0.0, 40.0], None)
+        shrugged = prepared.points.copy()
+        shrugged[:, 2] += 40.0
+        moved_up = shoulder_marker(parts, side, shrugged, anchor + [0.0, 0.0, 40.0], None)
+        assert raised[2] == pytest.approx(marker[2] + 40.0)
+        assert moved_up[0] == pytest.approx(marker[0], abs=0.5)  # same body, same band
+        assert side * (raised[0] - marker[0]) < -2.0  # higher up the shoulder is narrower
 
 
 def test_arm_radius_and_limb_centre_of_a_whole_and_a_front_half_tube():

@@ -166,16 +166,29 @@ SHOULDER_ARM_ANGLE = 22.0
 SHOULDER_RAISED = 0.015
 #: That shoulder is the arm chain's anchor (the elbow and wrist constants
 #: were fitted with it). The shoulder marker moves on from it by
-#: SHOULDER_WITH_ARM (outwards, backwards, up; of stature) per unit of the
-#: sine of the upper arm's angle beyond SHOULDER_ARM_ANGLE, subtracted: the
-#: further the arm is raised, the further the joint lies inside, in front
-#: of and above the cues (the slopes of the anchor's error on the tune
-#: populations' 277 arms, whose error at 22 degrees is under 0.001).
-SHOULDER_WITH_ARM = (0.0078, -0.0054, -0.0034)
-#: The anchor's lateral place is read from the trunk's midline; a sideways
-#: lean carries the shoulders over it. The breadth each side then takes in
-#: the shift, SHOULDER_LATERAL[1] of it, and the marker takes the rest from
-#: the middle of the shoulder band itself.
+#: SHOULDER_WITH_ARM (backwards, up; of stature) per unit of the sine of
+#: the upper arm's angle beyond SHOULDER_ARM_ANGLE, subtracted: the further
+#: the arm is raised, the further the joint lies in front of and above the
+#: cues (the slopes of the anchor's error on the tune populations' 277
+#: arms, whose error at 22 degrees is under 0.001).
+SHOULDER_WITH_ARM = (-0.0054, -0.0034)
+#: The marker's lateral place is read from its own band, BAND_BELOW_TOP of
+#: stature below the top of the shoulder (the acromion above the anchor),
+#: not from SHOULDER_BAND at fixed heights: a shrug lifts the shoulder and
+#: puts the deltoid's bulge into a fixed band (on tune the markers came out
+#: 5.5 mm too far out for shoulders raised 5-10 degrees, -0.5 for those
+#: below 5; on report 9 and 11 for 5-10 and 10-20). It lies MARKER_LATERAL
+#: [0] * stature + [1] * (the band's half breadth, less the lean) + the
+#: lean - [2] * stature * (the sine beyond SHOULDER_ARM_ANGLE) from the
+#: midline, the lean being the band's middle's offset from the trunk's
+#: midline: a sideways lean carries the shoulders over the trunk's midline,
+#: and a breadth read from the midline takes in only part of it. Fitted on
+#: the tune populations' 277 arms (least squares; residual 8.8 mm rms,
+#: against 9.8 for the fixed band; with the lean a free term its slope came
+#: out 0.39, against the 1 - 0.626 the rule gives it; the band 0.04-0.02 or
+#: 0.025-0.005 below the top: 8.9 and 9.1).
+BAND_BELOW_TOP = (0.032, 0.012)
+MARKER_LATERAL = (0.0263, 0.6264, 0.0222)
 #: The head marker (between the ears) from the head sphere's centre, of stature.
 HEAD_OFFSET = (0.0, 0.0, -0.008)
 
@@ -445,26 +458,29 @@ def _joint_flags(gaps, flags):
 
 def shoulder_marker(parts, side, points, anchor, upper_arm_sin):
     """The shoulder joint centre from the arm chain's ``anchor``
-    (:func:`shoulder_centre`): moved with the upper arm's angle
-    (:data:`SHOULDER_WITH_ARM`; not when ``upper_arm_sin`` is None) and,
-    sideways, with the shoulder band's own middle."""
+    (:func:`shoulder_centre`): moved back and up with the upper arm's angle
+    (:data:`SHOULDER_WITH_ARM`; not when ``upper_arm_sin`` is None), and
+    placed sideways by :data:`MARKER_LATERAL` from the breadth of the band
+    just below the top of the shoulder (:data:`BAND_BELOW_TOP`), which rises
+    with the shoulder when it is shrugged, and with that band's own middle."""
     h = parts.stature
-    band = _shoulder_band(points, h)
-    move = np.zeros(3)
-    if len(band) > 10:
-        low, high = np.quantile(band[:, 0], [0.01, 0.99])
-        move[0] = (1.0 - SHOULDER_LATERAL[1]) * ((low + high) / 2 - parts.midline)
-    if upper_arm_sin is not None:
-        out, back, up = SHOULDER_WITH_ARM
-        beyond = upper_arm_sin - np.sin(np.radians(SHOULDER_ARM_ANGLE))
-        move -= beyond * h * np.array([side * out, back, up])
-    return anchor + move
-
-
-def _shoulder_band(points, h):
-    """The body's points in :data:`SHOULDER_BAND` of stature."""
+    raised = _raised(upper_arm_sin)
+    back, up = SHOULDER_WITH_ARM
+    marker = anchor - raised * h * np.array([0.0, back, up])
+    if not np.isfinite(anchor[2]):
+        return marker
+    top = anchor[2] + SHOULDER_DROP * h  # the acromion
     z = points[:, 2]
-    return points[(z > SHOULDER_BAND[0] * h) & (z < SHOULDER_BAND[1] * h)]
+    band = points[(z > top - BAND_BELOW_TOP[0] * h) & (z < top - BAND_BELOW_TOP[1] * h)]
+    breadth = _half_breadth(band, side, parts.midline)
+    if breadth is None:
+        return marker
+    low, high = np.quantile(band[:, 0], [0.01, 0.99])
+    # a lean moves the band's middle, and the joint with it, off the midline
+    lean = side * ((low + high) / 2 - parts.midline)
+    lateral = MARKER_LATERAL[0] * h + MARKER_LATERAL[1] * (breadth - lean) + lean
+    marker[0] = parts.midline + side * (lateral - MARKER_LATERAL[2] * raised * h)
+    return marker
 
 
 def _elbow_from_hand(line, along, elbow_along, hand_along, h):
@@ -628,12 +644,10 @@ def shoulder_centre(parts, side, points, upper_arm_sin=None):
     """
     h = parts.stature
     z = points[:, 2]
-    band = _shoulder_band(points, h)
-    outward = side * (band[:, 0] - parts.midline)
-    breadth = np.quantile(outward[outward > 0], 0.99) if (outward > 0).sum() > 5 else 0.2 * h
-    raised = (
-        0.0 if upper_arm_sin is None else upper_arm_sin - np.sin(np.radians(SHOULDER_ARM_ANGLE))
-    )
+    band = points[(z > SHOULDER_BAND[0] * h) & (z < SHOULDER_BAND[1] * h)]
+    breadth = _half_breadth(band, side, parts.midline)
+    breadth = 0.2 * h if breadth is None else breadth
+    raised = _raised(upper_arm_sin)
     lateral = SHOULDER_LATERAL[0] * h + SHOULDER_LATERAL[1] * breadth - SHOULDER_RAISED * raised * h
     top = points[(z > 0.7 * h) & (z < parts.neck)]
     near = np.abs(side * (top[:, 0] - parts.midline) - (lateral + 10.0)) < 10.0
@@ -641,6 +655,19 @@ def shoulder_centre(parts, side, points, upper_arm_sin=None):
         return np.array([parts.midline + side * lateral, np.nan, np.nan])
     acromion = top[near][np.argmax(top[near][:, 2])]
     return np.array([parts.midline + side * lateral, acromion[1], acromion[2] - SHOULDER_DROP * h])
+
+
+def _raised(upper_arm_sin):
+    """How far an arm is raised beyond :data:`SHOULDER_ARM_ANGLE`, in the sine
+    of its angle from the vertical (0 when not known)."""
+    return 0.0 if upper_arm_sin is None else upper_arm_sin - np.sin(np.radians(SHOULDER_ARM_ANGLE))
+
+
+def _half_breadth(band, side, midline):
+    """How far the band's points reach out from the midline on one side (their
+    99th percentile), None with 5 or fewer on that side."""
+    outward = side * (band[:, 0] - midline)
+    return np.quantile(outward[outward > 0], 0.99) if (outward > 0).sum() > 5 else None
 
 
 def head_centre(parts):
