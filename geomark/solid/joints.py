@@ -424,8 +424,8 @@ def _ending_at_the_hand(cloud, line, along, shoulder, h):
     """The arm's points and centre line without what the line reaches across
     a jump after the hand: a piece of the thigh or the hip taken with the
     arm, which moved the line's end, and with it the fingertips' wrist and
-    elbow, off the hand (tune population: 11 wrists and elbows better by
-    5-46 mm, 5 worse by 1-6; the mean 12.86 -> 12.75 mm).
+    elbow, off the hand (tune population: 12 wrists and elbows better by
+    2-47 mm, 4 worse by 2-6; the mean 12.86 -> 12.75 mm).
 
     The hand was seen when the line runs on for half a hand's length past
     the wrist (a forearm from the elbow, an upper arm from the shoulder,
