@@ -158,7 +158,7 @@ def plot_solid_stages(stages, *, truth=None, path=None):
     """
     from matplotlib.figure import Figure
 
-    from .solid.joints import arm_centre_line
+    from .solid.joints import arm_line
 
     parts = stages.parts
     fig = Figure(figsize=(13.0, 7.0), layout="constrained")
@@ -186,9 +186,9 @@ def plot_solid_stages(stages, *, truth=None, path=None):
             arm, leg = parts.arms[side], parts.legs[side]
             ax.scatter(arm[:, axis], arm[:, 2], s=0.3, c=_PART_COLOURS[f"{name}_arm"],
                        linewidths=0, rasterized=True)  # fmt: skip
-            _, line, _ = arm_centre_line(arm, parts.stature)
-            if len(line):
-                ax.plot(line[:, axis], line[:, 2], "-", c="k", lw=1)
+            followed = arm_line(parts, side, stages.prepared.points)
+            if followed is not None:  # the centre line the arm's joints were read from
+                ax.plot(followed.line[:, axis], followed.line[:, 2], "-", c="k", lw=1)
             ax.plot(leg[:, 1 + axis], leg[:, 0], "-", c=_PART_COLOURS[f"{name}_leg"], lw=1.5,
                     label=f"{name} leg")  # fmt: skip
         ax.axhline(parts.crotch, c="tab:orange", lw=0.8, ls=":", label="crotch")

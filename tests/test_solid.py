@@ -768,7 +768,7 @@ def test_a_wrist_whose_fingertips_disagree_with_its_elbow_keeps_its_place_and_is
 
 
 def test_a_piece_of_the_thigh_beyond_the_hand_does_not_move_the_wrist(sample_parts):
-    from geomark.solid.joints import HAND_LENGTH, arm_centre_line
+    from geomark.solid.joints import HAND_LENGTH, arm_centre_line, arm_line
 
     prepared, parts = sample_parts
     h = prepared.stature
@@ -788,6 +788,9 @@ def test_a_piece_of_the_thigh_beyond_the_hand_does_not_move_the_wrist(sample_par
     )
     _, reaching = arm_centre_line(with_thigh.arms[1], h)[:2]
     assert np.linalg.norm(reaching[-1] - piece.mean(axis=0)) < 60.0  # the line does run on to it
+    # ... and the line the joints read stops at the hand
+    read = arm_line(with_thigh, 1, prepared.points).line
+    np.testing.assert_allclose(read[-1], line[-1], atol=1.0)
     after, after_flags = joint_markers(with_thigh, prepared.points)
     for name in ("left_elbow", "left_wrist"):
         i = MARKER_NAMES.index(name)

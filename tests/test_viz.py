@@ -76,3 +76,16 @@ def test_plot_stages_draws_the_3d_methods_own_stages(tmp_path):
     drawn = next(line for line in fig.axes[2].lines if line.get_label() == "estimated")
     np.testing.assert_allclose(drawn.get_xdata(), stages.points[:, 0])
     np.testing.assert_allclose(drawn.get_ydata(), stages.points[:, 2])
+    # the arms' centre lines drawn are those their joints were read from
+    from geomark.solid.joints import arm_line
+
+    black = [line for line in fig.axes[0].lines if line.get_color() == "k"]
+    for side in (1, -1):
+        arm = arm_line(stages.parts, side, stages.prepared.points)
+        assert arm is not None
+        assert any(
+            len(line.get_xdata()) == len(arm.line)
+            and np.allclose(line.get_xdata(), arm.line[:, 0])
+            and np.allclose(line.get_ydata(), arm.line[:, 2])
+            for line in black
+        )

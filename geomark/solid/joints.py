@@ -25,6 +25,8 @@ are fractions of stature or of the part's own size; they are fitted on the
 
 from __future__ import annotations
 
+import typing
+
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
@@ -343,21 +345,12 @@ def arm_joints(parts, side, points):
     and wrist are None when the arm was not found, the wrist None when the
     forearm was not."""
     h = parts.stature
-    cloud, line, along = arm_centre_line(parts.arms[side], h)
-    if len(line) < 6 or along[-1] < 0.2 * h:  # no arm, or too little of one
+    arm = arm_line(parts, side, points)
+    if arm is None:  # no arm, or too little of one
         anchor = shoulder_centre(parts, side, points)
         return shoulder_marker(parts, side, points, anchor, None), None, None, {}
-    upper_arm_sin = upper_arm_angle(cloud, line, along, side, h)
-    shoulder = shoulder_centre(parts, side, points, upper_arm_sin)
-    radius = arm_radius(cloud, line)
-    if not parts.all_round:
-        # a single view sees the front half of the arm, its pixels evenly
-        # spaced across the image, so their mean lies pi r / 4 in front of
-        # the axis; the shoulder's top is seen from the front as well
-        back = np.array([0.0, np.pi / 4 * radius, 0.0])
-        line, shoulder = line + back, shoulder + back
+    cloud, line, along, shoulder, upper_arm_sin, radius = arm
     marker = shoulder_marker(parts, side, points, shoulder, upper_arm_sin)
-    cloud, line, along = _ending_at_the_hand(cloud, line, along, shoulder, h)
     # the elbow is looked for no nearer the arm's end than a hand's length
     hand_along = along[-1] - HAND_LENGTH * h
     elbow, elbow_along, step = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
@@ -418,6 +411,39 @@ def arm_joints(parts, side, points):
         # shoulder-elbow-wrist or fingertips-wrist, went wrong
         flags["wrist"].add(FLAG_CUES_DISAGREE)
     return marker, elbow_joint, wrist, _joint_flags(gaps, flags)
+
+
+class ArmLine(typing.NamedTuple):
+    """An arm as its joints are read from it (:func:`arm_line`)."""
+
+    cloud: np.ndarray  #: the arm's points, without strays and what follows the hand
+    line: np.ndarray  #: its centre line, (j, 3)
+    along: np.ndarray  #: the line's path lengths, (j,)
+    anchor: np.ndarray  #: the arm chain's shoulder joint centre (:func:`shoulder_centre`)
+    upper_arm_sin: float | None  #: the sine of the upper arm's angle from the vertical
+    radius: float  #: the arm's radius (:func:`arm_radius`)
+
+
+def arm_line(parts, side, points):
+    """The arm's centre line and chain anchor as :func:`arm_joints` reads
+    them, None when the arm cannot be followed (a line of fewer than 6
+    points or shorter than 20 % of stature). A single view's line and
+    anchor are moved back to the arm's axis; the line ends at the hand."""
+    h = parts.stature
+    cloud, line, along = arm_centre_line(parts.arms[side], h)
+    if len(line) < 6 or along[-1] < 0.2 * h:
+        return None
+    upper_arm_sin = upper_arm_angle(cloud, line, along, side, h)
+    shoulder = shoulder_centre(parts, side, points, upper_arm_sin)
+    radius = arm_radius(cloud, line)
+    if not parts.all_round:
+        # a single view sees the front half of the arm, its pixels evenly
+        # spaced across the image, so their mean lies pi r / 4 in front of
+        # the axis; the shoulder's top is seen from the front as well
+        back = np.array([0.0, np.pi / 4 * radius, 0.0])
+        line, shoulder = line + back, shoulder + back
+    cloud, line, along = _ending_at_the_hand(cloud, line, along, shoulder, h)
+    return ArmLine(cloud, line, along, shoulder, upper_arm_sin, radius)
 
 
 def _ending_at_the_hand(cloud, line, along, shoulder, h):
