@@ -643,8 +643,8 @@ def test_a_single_front_view_still_gives_every_marker(sample):
 
 
 def test_a_single_views_ankles_go_further_back_than_its_knees(sample_parts):
-    # the front halves of the sections are centred in front of the axis; the
-    # ankles' sections, deeper behind (the Achilles tendon), more so
+    # the front halves of the sections are centred in front of the axis, the
+    # ankles' more so (tune and report: 5 mm more, after the knees' offset)
     from geomark.solid.joints import ANKLE_READ
 
     prepared, parts = sample_parts
