@@ -57,9 +57,8 @@ KNEE_BACK = 0.3
 ANKLE_BACK = -0.33
 #: ... and, seen from the front only, this much further back (tune population:
 #: the single views' knees and ankles came out 7-9 mm in front, as on report).
-#: The ankles need more (their section's shape behind its front arc is not
-#: a circle's; why it differs from the knee's was not measured): with 0.2
-#: they were still 4.7 mm in front on tune's 35 single views and 5.3 on
+#: The ankles need more (why more than the knees was not measured): with
+#: 0.2 they were still 4.7 mm in front on tune's 35 single views and 5.3 on
 #: report's 80; 0.35 took tune's from 8.3 to 7.0 mm (0.3 and 0.4: 7.2,
 #: 7.0) and report's from 8.9 to 7.2.
 SINGLE_VIEW_LEG_BACK = 0.2
