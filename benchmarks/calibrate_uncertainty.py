@@ -96,7 +96,8 @@ def main(argv=None):
         table = tables[True]
         if Path(args.out_table).exists():
             old = uncertainty.load_table(args.out_table)
-            # an entry written before entries named their terms has the table's
+            # an entry written before entries named their terms was fitted
+            # with the table's terms: it keeps them
             kept = {
                 method: {"terms": old.get("terms", list(uncertainty.TERMS))} | entry
                 for method, entry in old["methods"].items()

@@ -363,11 +363,12 @@ def arm_joints(parts, side, points):
     # an elbow placed across a gap in the arm seen (a sparse single view) was
     # not seen; nor was one at the arm's top, already an upper arm from the
     # shoulder (the upper arm lost in the trunk): it is the top of the forearm
-    if step > FOREARM_GAP * h:
-        gaps = {"elbow", "wrist"}
-    else:
-        gaps = {"elbow"} if step == 0.0 else set()
     flags = {"elbow": set(), "wrist": set()}
+    if step > FOREARM_GAP * h:
+        flags["elbow"].add(FLAG_INFERRED)
+        flags["wrist"].add(FLAG_INFERRED)
+    elif step == 0.0:
+        flags["elbow"].add(FLAG_INFERRED)
     from_shoulder, from_shoulder_along = elbow, elbow_along
     elbow_along = _elbow_from_hand(line, along, elbow_along, hand_along, h)
     elbow = _on_line(line, along, elbow_along)
@@ -378,7 +379,7 @@ def arm_joints(parts, side, points):
     )
     beyond = along >= elbow_along
     if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
-        return marker, elbow_joint, None, _joint_flags(gaps, flags)
+        return marker, elbow_joint, None, _sorted_flags(flags)
     wrist, wrist_along, step = _at_distance(
         line, along, from_shoulder, FOREARM * h, from_shoulder_along, along[-1]
     )
@@ -390,12 +391,12 @@ def arm_joints(parts, side, points):
         seen = (along >= from_shoulder_along) & (along <= last)
         wrist = _along_the_forearm(line[seen], from_shoulder, FOREARM * h)
         wrist_along = from_shoulder_along + FOREARM * h
-        gaps.add("wrist")
+        flags["wrist"].add(FLAG_INFERRED)
     # a wrist placed on a jump of the line, or beyond one, was not seen
     on_a_jump = step is not None and step > FOREARM_GAP * h
     forearm = line[(along >= elbow_along) & (along <= wrist_along)]
     if on_a_jump or _largest_step(forearm) > FOREARM_GAP * h:
-        gaps.add("wrist")
+        flags["wrist"].add(FLAG_INFERRED)
     narrowest = wrist_section(along, section_radii(cloud, line), h)
     if narrowest is not None and abs(along[narrowest] - wrist_along) < AGREE * h:
         wrist_along = (wrist_along + along[narrowest]) / 2
@@ -406,10 +407,10 @@ def arm_joints(parts, side, points):
         wrist = _on_line(line, along, HAND_WEIGHT * hand_along + (1 - HAND_WEIGHT) * wrist_along)
     else:
         # the wrist from the elbow stands (on tune it is the nearer of the
-        # two 9 times in 10 when they disagree), but one of the two chains,
+        # two 34 times in 36 when they disagree), but one of the two chains,
         # shoulder-elbow-wrist or fingertips-wrist, went wrong
         flags["wrist"].add(FLAG_CUES_DISAGREE)
-    return marker, elbow_joint, wrist, _joint_flags(gaps, flags)
+    return marker, elbow_joint, wrist, _sorted_flags(flags)
 
 
 class ArmLine(typing.NamedTuple):
@@ -474,10 +475,8 @@ def _ending_at_the_hand(cloud, line, along, shoulder, h):
     return cloud[nearest < keep], line[:keep], along[:keep]
 
 
-def _joint_flags(gaps, flags):
-    """Per joint, its flags as a sorted tuple: ``inferred`` for those in ``gaps``."""
-    for joint in gaps:
-        flags[joint].add(FLAG_INFERRED)
+def _sorted_flags(flags):
+    """Per joint that has any, its flags as a sorted tuple."""
     return {joint: tuple(sorted(f)) for joint, f in flags.items() if f}
 
 
