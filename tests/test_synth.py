@@ -7,6 +7,7 @@ Tests that need ANSUR II fail, not skip, when it is absent.
 
 from __future__ import annotations
 
+import dataclasses
 import filecmp
 import json
 
@@ -540,6 +541,8 @@ def test_hanging_arms_touch_the_thighs(tune_subject):
     assert tune_subject["pose"]["touch"] is True
     assert max(tune_subject["yardstick"]["hand_thigh_gap"]) <= 5.0
     assert max(tune_subject["pose"]["arm_abduction"]) <= 8.0
+    # resting on the thighs, not sunk into them
+    assert 0.0 < max(tune_subject["yardstick"]["forearm_depth"]) <= 5.0
 
 
 def test_tune_girths_move_to_the_ansur_persons(tune_subject, ansur):
@@ -598,3 +601,43 @@ def test_degrade_scan_noise_outliers_and_forearm():
         degrade_scan(points, 0, noise=-1.0)
     with pytest.raises(InputError):
         degrade_scan(points[:, :2], 0)
+
+
+def _forearm_inside(body, side="L"):
+    """Share of a forearm's and hand's vertices that, moved 3 mm out of the
+    arm along their normals, are still inside the body's mesh (ray test)."""
+    import trimesh
+
+    from geomark.synth.body import _subtrees, body_model
+
+    model = body_model()
+    dominant = np.asarray(model.dense_vertex_bone_weights.argmax(dim=1))
+    bones = [model.bone_labels.index(b) for b in _subtrees(model)[f"lowerarm01.{side}"]]
+    fore = np.isin(dominant, bones)
+    mesh = trimesh.Trimesh(body.vertices, body.faces, process=False)
+    return mesh.contains(body.vertices[fore] + 3.0 * mesh.vertex_normals[fore]).mean()
+
+
+def test_a_hand_sunk_into_the_body_is_raised_until_it_rests_on_it(ansur):
+    from geomark.synth.generate import PRESS_DEPTH, _clear_of_body
+    from geomark.synth.yardstick import forearm_depth
+
+    heavy = synth.make_subject(11, site="north_america", male=True, ansur=ansur, heavy=1.0)
+    shape = heavy.phenotype, heavy.local_changes
+    sunk = dataclasses.replace(heavy.pose, arm_abduction=(-2.0, -2.0))
+    body = synth.make_body(*shape, sunk)
+    # anny's skin does not collide: hung at -2° the hands pass into the body
+    assert min(forearm_depth(body)) > 30.0
+    assert _forearm_inside(body) > 0.5
+    pose, cleared = _clear_of_body(*shape, sunk, body)
+    assert max(forearm_depth(cleared)) <= PRESS_DEPTH
+    assert _forearm_inside(cleared) < 0.02
+    # ... at the least abduction that clears it: 0.2° lower it is too deep
+    assert all(a > -2.0 for a in pose.arm_abduction)
+    lower = tuple(a - 0.2 for a in pose.arm_abduction)
+    deeper = forearm_depth(synth.make_body(*shape, dataclasses.replace(pose, arm_abduction=lower)))
+    assert min(deeper) > PRESS_DEPTH
+    # an arm clear of the body is left where it is
+    free = synth.make_body(*shape, heavy.pose)
+    assert max(forearm_depth(free)) == 0.0
+    assert _clear_of_body(*shape, heavy.pose, free)[0] == heavy.pose

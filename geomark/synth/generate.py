@@ -156,8 +156,10 @@ def make_subject(
         body = make_body(phenotype, local_changes, pose)
         if pose.touch:
             pose, body = _touch_thighs(phenotype, local_changes, pose, body)
+        pose, body = _clear_of_body(phenotype, local_changes, pose, body)
     if shape is not None:
         extra["hand_thigh_gap"] = list(yardstick.hand_thigh_gap(body))
+        extra["forearm_depth"] = list(yardstick.forearm_depth(body))
     landmarks = {name: body.vertices[i].copy() for name, i in landmark_vertices().items()}
     return Subject(
         subject_id=subject_id or f"synth_{person.site}_{person.subject_id}",
@@ -410,6 +412,49 @@ def _touch_thighs(phenotype, local_changes, pose, body):
         abduction = np.where(lower, abduction - 1.5, abduction)
         pose = dataclasses.replace(pose, arm_abduction=tuple(float(v) for v in abduction))
         body = make_body(phenotype, local_changes, pose)
+    return pose, body
+
+
+#: A forearm or hand may lie this far inside the body, mm: a real hand
+#: pressed on a thigh or a belly sinks into the soft tissue a few mm (and the
+#: mesh's vertex spacing is about this); one deeper would be hidden inside,
+#: as no scan shows it.
+PRESS_DEPTH = 5.0
+
+
+def _clear_of_body(phenotype, local_changes, pose, body):
+    """Raise each arm whose forearm or hand lies more than
+    :data:`PRESS_DEPTH` inside the body
+    (:func:`geomark.synth.yardstick.forearm_depth`) to the least abduction,
+    within 0.1°, at which it does not: a hand hung against a thigh then
+    rests on it. The search goes up in 2° steps and stops at the first of
+    them 15° or more higher (16°): a forearm bent into a big belly is not
+    cleared by raising the arm."""
+    low = np.array(pose.arm_abduction)
+
+    def depth(abduction):
+        moved = dataclasses.replace(pose, arm_abduction=tuple(float(v) for v in abduction))
+        moved_body = make_body(phenotype, local_changes, moved)
+        return np.array(yardstick.forearm_depth(moved_body)) > PRESS_DEPTH, moved, moved_body
+
+    deep = np.array(yardstick.forearm_depth(body)) > PRESS_DEPTH
+    if not deep.any():
+        return pose, body
+    # deep arms go up 2° at a time until clear, then halve the step
+    high = low.copy()
+    clear = ~deep
+    for _ in range(8):
+        high = np.where(clear, high, high + 2.0)
+        clear = ~depth(high)[0] | (high >= low + 15.0)
+        if clear.all():
+            break
+    low = np.where(deep, high - 2.0, low)
+    while np.any(deep & (high - low > 0.1)):
+        middle = np.where(deep, (low + high) / 2, high)
+        too_deep = depth(middle)[0]
+        low = np.where(deep & too_deep, middle, low)
+        high = np.where(deep & ~too_deep, middle, high)
+    _, pose, body = depth(np.where(deep, high, low))
     return pose, body
 
 

@@ -285,6 +285,39 @@ def hand_thigh_gap(body):
     return tuple(out)
 
 
+def forearm_depth(body):
+    """(left, right) how deep each forearm and hand lies inside the rest of the body, mm.
+
+    anny's skin does not collide: a hand hung against a heavy thigh, or a
+    forearm against a belly, passes into it, where no scanner would see it
+    (a real hand rests on the skin, which gives a few mm). The depth is the
+    greatest distance of a forearm or hand vertex behind the surface of the
+    body's nearest vertex that is not an arm's (along that vertex's normal);
+    0 when none is behind it.
+    """
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    from .body import _subtrees, body_model
+
+    model = body_model()
+    labels = model.bone_labels
+    dominant = np.asarray(model.dense_vertex_bone_weights.argmax(dim=1))
+    subtrees = _subtrees(model)
+    normals = trimesh.Trimesh(body.vertices, body.faces, process=False).vertex_normals
+    rest = ~arm_vertices()
+    tree = cKDTree(body.vertices[rest])
+    out = []
+    for side in "LR":
+        fore = np.isin(dominant, [labels.index(b) for b in subtrees[f"lowerarm01.{side}"]])
+        points = body.vertices[fore]
+        _, nearest = tree.query(points)
+        surface = body.vertices[rest][nearest]
+        behind = -np.einsum("ij,ij->i", points - surface, normals[rest][nearest])
+        out.append(float(max(behind.max(), 0.0)))
+    return tuple(out)
+
+
 def degrade_scan(
     points, rng, *, noise=0.0, outliers=0.0, remove=None, radius=60.0, span=(0.3, 0.8)
 ):
