@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 from generic import SAMPLES
+from scipy.spatial import cKDTree
 
 from geomark.errors import NotAHumanScanError
 from geomark.estimate import DEFAULT_METHOD, METHODS, Geomark, estimate_markers
@@ -15,7 +16,7 @@ from geomark.pipeline import SolidStages
 from geomark.preprocess import connected_pieces as blobs
 from geomark.preprocess import prepare_scan
 from geomark.solid import centre_line, find_parts, joint_markers
-from geomark.solid.parts import seen_all_round
+from geomark.solid.parts import OUTLINE_TOLERANCE, seen_all_round
 from geomark.solid.sections import circle_centre, crease, cut_slabs
 from geomark.synth.procedural import make_body
 from geomark.truth import truth_markers
@@ -154,10 +155,84 @@ def test_legs_are_not_followed_into_a_forearm_lying_across_a_thigh():
         [tube(120, 70, 0, 800, 40000), tube(-120, 70, 0, 800, 40000),
          tube(0, 200, 800, 1000, 20000), forearm]
     )  # fmt: skip
-    sections, crotch, _ = _follow_legs(cut_slabs(points, 10.0), 1700.0, 10.0, 0.0, True)
+    sections, crotch, _ = _follow_legs(cut_slabs(points, 10.0), 1700.0, 10.0, 0.0)
     assert crotch > 790.0  # not where the forearm's section met the other leg's
     left = sections[1]
     assert np.all(np.hypot(left[:, 1] - 120.0, left[:, 2]) < 20.0), left.round(0)
+
+
+def _thighs_and_a_hand(rng, *, hand, noise=0.0):
+    """Two legs (cones, radius 60 mm at the floor to 75 mm at the crotch,
+    800 mm up) under a trunk, seen all round; with ``hand``, a hand (an
+    elliptic tube 24 x 70 mm, 530-690 mm up) lying on the left thigh's
+    front-outer side, 45° from its outer side. Returns the points and a
+    mask of the hand's."""
+    z = rng.uniform(0, 800, 80000)
+    a = rng.uniform(0, 2 * np.pi, len(z))
+    r = 60.0 + 15.0 * z / 800.0
+    legs = [np.column_stack([x + r * np.cos(a), r * np.sin(a), z]) for x in (120.0, -120.0)]
+    a = rng.uniform(0, 2 * np.pi, 20000)
+    trunk = np.column_stack([200 * np.cos(a), 120 * np.sin(a), rng.uniform(800, 1000, len(a))])
+    parts = [*legs, trunk]
+    if hand:
+        u = np.array([np.cos(np.pi / 4), -np.sin(np.pi / 4)])  # outwards and forwards
+        v = np.array([u[1], -u[0]])
+        b = rng.uniform(0, 2 * np.pi, 8000)
+        hz = rng.uniform(530, 690, len(b))
+        centre = np.array([120.0, 0.0]) + (60.0 + 15.0 * hz / 800.0 + 8.0)[:, None] * u
+        xy = centre + 12.0 * np.cos(b)[:, None] * u + 35.0 * np.sin(b)[:, None] * v
+        parts.append(np.column_stack([xy, hz]))
+        # a surface scan sees neither the thigh under the hand nor the hand inside the thigh
+        thigh = legs[0]
+        rel = thigh[:, :2] - np.array([120.0, 0.0])
+        along = rel @ u - (60.0 + 15.0 * thigh[:, 2] / 800.0 + 8.0)
+        under = (
+            (np.abs(along) < 12)
+            & (np.abs(rel @ v) < 35)
+            & (thigh[:, 2] > 530)
+            & (thigh[:, 2] < 690)
+        )
+        parts[0] = thigh[~under]
+        hand_points = parts[-1]
+        inside = (
+            np.hypot(hand_points[:, 0] - 120.0, hand_points[:, 1])
+            < 60.0 + 15.0 * hand_points[:, 2] / 800.0
+        )
+        parts[-1] = hand_points[~inside]
+    points = np.concatenate(parts)
+    is_hand = np.zeros(len(points), dtype=bool)
+    if hand:
+        is_hand[-len(parts[-1]) :] = True
+    return points + rng.normal(0, noise, points.shape), is_hand
+
+
+def test_a_hand_on_the_front_of_the_thigh_is_taken_off_the_leg():
+    from geomark.solid.parts import _follow_legs
+
+    rng = np.random.default_rng(3)
+    points, is_hand = _thighs_and_a_hand(rng, hand=True)
+    sections, crotch, loose = _follow_legs(cut_slabs(points, 10.0), 1700.0, 10.0, 0.0)
+    hand = points[is_hand]
+    taken = cKDTree(loose[1]).query(hand)[0] < 1e-9 if len(loose[1]) else np.zeros(len(hand), bool)
+    # the hand's part standing out of the thigh by more than the tolerance
+    # is taken with the arm (its sides, closer to the skin, stay) ...
+    proud = np.hypot(hand[:, 0] - 120.0, hand[:, 1]) - (60.0 + 15.0 * hand[:, 2] / 800.0)
+    assert taken[proud > OUTLINE_TOLERANCE + 2.0].mean() > 0.95
+    # ... and none of the thigh: what was taken is the hand's
+    assert cKDTree(hand).query(loose[1])[0].max() < 1e-9
+    assert len(loose[-1]) == 0
+    # the leg's sections stay on the thigh's axis beside the hand
+    left = sections[1][(sections[1][:, 0] > 530) & (sections[1][:, 0] < 690)]
+    assert len(left) > 10 and np.all(np.hypot(left[:, 1] - 120.0, left[:, 2]) < 3.0), left.round(0)
+
+
+@pytest.mark.parametrize("noise", [0.0, 3.0])
+def test_a_bare_thigh_gives_nothing_to_the_arms(noise):
+    from geomark.solid.parts import _follow_legs
+
+    points, _ = _thighs_and_a_hand(np.random.default_rng(4), hand=False, noise=noise)
+    _, _, loose = _follow_legs(cut_slabs(points, 10.0), 1700.0, 10.0, 0.0)
+    assert len(loose[1]) == 0 and len(loose[-1]) == 0
 
 
 def test_slabs_hold_every_point_once():

@@ -1,7 +1,9 @@
 """The body's parts in 3-D: legs, arms, torso and head, from horizontal slabs.
 
 :func:`find_parts` follows the legs up from the feet, slab by slab, to where
-they meet (the crotch), then takes each slab above it apart into the torso
+they meet (the crotch): a hand hanging beside a thigh is a piece of its
+own, or, where it lies on the thigh, what stands out of the leg's outline
+in the slab below. Each slab above the crotch is taken apart into the torso
 and what lies beside it: pieces that do not touch the torso in 3-D, and the
 part beyond a :func:`~geomark.solid.sections.crease` where a limb lies
 against it. Those pieces, on each side, are the arm; above the narrowest
@@ -21,7 +23,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import NotAHumanScanError
 from ..preprocess import connected_pieces
-from .sections import circle_centre, crease, cut_slabs, group_range
+from .sections import circle_centre, crease, cut_slabs, group_quantile, group_range
 
 #: Slab thickness, as a fraction of stature (about 10 mm).
 SLAB = 0.006
@@ -51,6 +53,26 @@ ARM_TOP = 0.86
 MIN_APART = 5
 #: A piece nearer than this to a leg's last centre continues the leg (of stature).
 LEG_STEP = 0.07
+#: A leg's outline from the slab below, in this many bins of angle round
+#: its centre, tells what lies against the leg (a hand on the thigh).
+OUTLINE_BINS = 36
+#: Where a hanging hand lies against its thigh: from the outer side (0°)
+#: round to the front (90°). Behind is the buttock's fold, inside the
+#: other thigh. (Tune and report: every touching hand's middle is 3-75°.)
+HAND_SECTOR = (0.0, 90.0)
+#: No fingertip hangs lower, of stature: acromial height less the
+#: shoulder-elbow and forearm-hand lengths is 0.288 or more in all 6,068
+#: ANSUR II adults.
+HAND_LOW = 0.29
+#: Points this far outside the leg's outline (mm, or half a grid cell for
+#: a sparse scan) lie on something against the leg ...
+OUTLINE_TOLERANCE = 10.0
+#: ... which is a hand when some of it stands this much further out (mm; a
+#: hand is 20-30 mm thick, a thigh's bulge grows a few mm a slab).
+HAND_PROUD = 5.0
+#: Up to this many bins of the outline emptied where a hand lay are filled
+#: between their neighbours, so the outline under a hand grows with the leg.
+OUTLINE_FILL = 6
 #: Near the crotch a leg's section whose centre moved more than LEG_JUMP of
 #: its radius from the slab below took in something else (a hand in front
 #: of the thigh, the other thigh's top): the slab is skipped for that leg
@@ -126,7 +148,7 @@ def find_parts(points, stature, *, point_spacing=None):
     cell = float(np.clip(2.5 * point_spacing, 8.0, 30.0))
     slabs = cut_slabs(points, max(SLAB * stature, 2.5 * point_spacing))
     midline, all_round = trunk_view(points, stature)
-    legs, crotch, loose = _follow_legs(slabs, stature, cell, midline, all_round)
+    legs, crotch, loose = _follow_legs(slabs, stature, cell, midline)
     arms = {side: [loose[side]] for side in (1, -1)}
     torso, widths = [], []
     # round the crotch the thighs may still be apart, neither reaching over
@@ -271,11 +293,12 @@ def _joined(graph, nodes):
     return _joined(graph + link, nodes)
 
 
-def _follow_legs(slabs, stature, cell, midline, all_round):
+def _follow_legs(slabs, stature, cell, midline):
     """The two legs' sections from the feet up, the crotch height, and the
     pieces beside the legs (hands hanging below the crotch) per side."""
     reach = LEG_STEP * stature
     sections = {1: [], -1: []}
+    outline = {}
     loose = {1: [], -1: []}
     last = {}
     crotch = None
@@ -305,6 +328,7 @@ def _follow_legs(slabs, stature, cell, midline, all_round):
             for side, leg in legs.items():
                 sections[side].append(_section(leg, z))
                 last[side] = sections[side][-1]
+                outline[side] = _outline(leg, last[side], side, None)
             continue
         nearest = {}
         for side in (1, -1):
@@ -326,12 +350,15 @@ def _follow_legs(slabs, stature, cell, midline, all_round):
             legs = {side: pieces[j] for side, j in nearest.items() if j >= 0}
             apart += len(legs) == 2
         for side, leg in legs.items():
-            leg, hand = _trim_attached(leg, last[side], side, all_round, cell)
-            loose[side].append(hand)
+            hand = leg[:0]
+            if z >= HAND_LOW * stature:
+                leg, hand = _off_the_outline(leg, last[side], outline[side], side, cell)
+                loose[side].append(hand)
             if len(leg) >= 5:
                 section = _section(leg, z)
                 if z > MIN_CROTCH * stature and _jumped(section, last[side]):
                     continue  # the piece took in a hand or the other thigh
+                outline[side] = _outline(leg, section, side, outline[side], hand)
                 sections[side].append(section)
                 last[side] = section
         used = set(nearest.values())
@@ -367,16 +394,71 @@ def _section(points, z):
     return np.array([z, centre[0], centre[1], radius])
 
 
-def _trim_attached(leg, last, side, all_round, cell):
-    """A leg's slab, and what lies against its outer side (a hand)."""
-    half = max(last[3], 20.0)
-    if np.ptp(leg[:, 0]) <= 2 * half + 40.0:
+def _polar(points, section, side):
+    """Angle (degrees from the leg's outer side, + towards the front) and
+    distance (mm) of points round a leg's section (z, x, y, r)."""
+    outward = side * (points[:, 0] - section[1])
+    forward = section[2] - points[:, 1]
+    return np.degrees(np.arctan2(forward, outward)), np.hypot(outward, forward)
+
+
+def _angle_bin(angle):
+    return np.floor((angle + 180.0) / 360.0 * OUTLINE_BINS).astype(np.int64) % OUTLINE_BINS
+
+
+def _outline(leg, section, side, previous, hand=None):
+    """A leg's outline in one slab: the median distance of its points from
+    the section's centre in each bin of angle (:data:`OUTLINE_BINS`).
+
+    The bins where a ``hand`` was taken off are emptied: what is left there
+    is the hand's side, close to the skin, which would carry the outline out
+    onto the hand a few mm a slab. Empty bins keep the slab below's
+    distance, unless they are a run of at most :data:`OUTLINE_FILL` between
+    bins with points: there the outline goes straight between them.
+    """
+    angle, distance = _polar(leg, section, side)
+    radii = group_quantile(_angle_bin(angle), distance, OUTLINE_BINS, 0.5)
+    if hand is not None and len(hand):
+        radii[_angle_bin(_polar(hand, section, side)[0])] = np.nan
+    known = np.flatnonzero(np.isfinite(radii))
+    if 3 <= len(known) < OUTLINE_BINS:
+        runs = (np.roll(known, -1) - known) % OUTLINE_BINS
+        for start, run in zip(known[runs > 1], runs[runs > 1]):
+            if run <= OUTLINE_FILL + 1:
+                end = (start + run) % OUTLINE_BINS
+                steps = np.arange(1, run)
+                radii[(start + steps) % OUTLINE_BINS] = radii[start] + (
+                    radii[end] - radii[start]
+                ) * (steps / run)
+    if previous is not None:
+        radii = np.where(np.isfinite(radii), radii, previous)
+    return radii
+
+
+def _off_the_outline(leg, last, outline, side, cell):
+    """A leg's slab, and what lies against its outer or front side (a hand).
+
+    Points more than :data:`OUTLINE_TOLERANCE` outside the outline of the
+    slab below (:func:`_outline`), within :data:`HAND_SECTOR`, are what lies
+    against the leg; each of their pieces that stands out another
+    :data:`HAND_PROUD` somewhere is taken off. Unlike a lateral cut, it
+    takes a hand held on the front of the thigh without the thigh's side.
+    """
+    tolerance = max(OUTLINE_TOLERANCE, 0.5 * cell)
+    angle, distance = _polar(leg, last, side)
+    excess = distance - outline[_angle_bin(angle)]
+    outside = (HAND_SECTOR[0] < angle) & (angle < HAND_SECTOR[1]) & (excess > tolerance)
+    if outside.sum() < 5:
         return leg, leg[:0]
-    cut = crease(leg[:, :2], last[1], side, all_round=all_round, **_crease_scale(cell))
-    if cut is None:
-        cut = last[1] + side * (half + 15.0)
-    outside = side * (leg[:, 0] - cut) >= 0
-    return leg[~outside], leg[outside]
+    pieces = connected_pieces(leg[outside, :2], cell)
+    sizes = np.bincount(pieces)
+    highest = np.full(len(sizes), -np.inf)
+    np.maximum.at(highest, pieces, excess[outside])
+    hand = np.zeros(len(leg), dtype=bool)
+    hand[np.flatnonzero(outside)] = (sizes[pieces] >= 5) & (
+        highest[pieces] >= tolerance + HAND_PROUD
+    )
+    return leg[~hand], leg[hand]
 
 
 def _crease_scale(cell):
