@@ -40,6 +40,28 @@ def sample_parts(sample):
     return prepared, find_parts(prepared.points, prepared.stature)
 
 
+@pytest.fixture(scope="module")
+def sample_errors():
+    """geomark's marker minus the landmark truth on the six shipped samples, (6, 13, 3)."""
+    out = []
+    for i in range(6):
+        scan = read_scan(SAMPLES / f"subject_{i:03d}.ply")
+        truth = truth_markers(read_landmarks(SAMPLES / f"subject_{i:03d}.lnd"))
+        out.append(estimate_markers(scan, rng=0).to_array() - truth.to_array())
+    return np.array(out)
+
+
+def test_head_and_elbows_are_not_set_back_on_the_samples(sample_errors):
+    # the head sphere's centre lies behind the marker between the ears, and
+    # the epicondyles less far behind the arm's axis than first fitted: the
+    # samples (coached pose, another population than tune's) were 3.3-4.9 mm
+    # (head) and 6.3 mm on average (elbows) too far back before either was fixed
+    back = sample_errors[..., 1]
+    assert np.all(np.abs(back[:, MARKER_NAMES.index("head")]) < 1.5)
+    elbows = [MARKER_NAMES.index(f"{side}_elbow") for side in ("left", "right")]
+    assert abs(back[:, elbows].mean()) < 5.0
+
+
 # --- sections -------------------------------------------------------------
 
 

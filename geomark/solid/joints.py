@@ -117,8 +117,10 @@ UPPER_ARM = 0.136
 #: the elbow joint centre lies behind (+y) and inwards of the centre of the
 #: arm's section by these fractions of the arm's radius (tune population:
 #: the elbows' mean error 29 mm with neither, 21 with the circle fit and
-#: the move back, 19.8 with the move inwards too).
-ELBOW_BACK = 0.5
+#: the move back, 19.8 with the move inwards too; refitted on the
+#: populations without hands inside the body: 0.5 back put tune's elbows
+#: 4 mm too far back, and 0.3-0.5 give 14.7 / 14.5 / 14.9 mm).
+ELBOW_BACK = 0.4
 ELBOW_IN = 0.3
 #: The wrist lies this far (of stature) from the elbow.
 FOREARM = 0.179
@@ -192,6 +194,11 @@ BAND_BELOW_TOP = (0.032, 0.012)
 MARKER_LATERAL = (0.0263, 0.6264, 0.0222)
 #: The head marker (between the ears) from the head sphere's centre, of stature.
 HEAD_OFFSET = (0.0, 0.0, -0.008)
+#: ... and, on an all-round scan, this much further forward: the sphere's
+#: centre lies 4.2 mm (sd 0.7) behind the marker on tune's 105 four-head
+#: scans. A single view's sphere, fitted to the face alone, lies in front
+#: by an amount that differs between the populations: it gets none.
+HEAD_FORWARD = 0.0024
 
 
 def joint_markers(parts, points):
@@ -702,7 +709,8 @@ def head_centre(parts):
     mean = head.mean(axis=0)
     fit = sphere_fit(head)
     centre = mean if fit is None or np.linalg.norm(fit[0] - mean) > 0.1 * parts.stature else fit[0]
-    return centre + np.asarray(HEAD_OFFSET) * parts.stature
+    forward = HEAD_FORWARD if parts.all_round else 0.0
+    return centre + (np.asarray(HEAD_OFFSET) - [0.0, forward, 0.0]) * parts.stature
 
 
 def knee_height(leg, h):
