@@ -608,12 +608,9 @@ def _forearm_inside(body, side="L"):
     arm along their normals, are still inside the body's mesh (ray test)."""
     import trimesh
 
-    from geomark.synth.body import _subtrees, body_model
+    from geomark.synth.yardstick import _below
 
-    model = body_model()
-    dominant = np.asarray(model.dense_vertex_bone_weights.argmax(dim=1))
-    bones = [model.bone_labels.index(b) for b in _subtrees(model)[f"lowerarm01.{side}"]]
-    fore = np.isin(dominant, bones)
+    fore = _below(f"lowerarm01.{side}")
     mesh = trimesh.Trimesh(body.vertices, body.faces, process=False)
     return mesh.contains(body.vertices[fore] + 3.0 * mesh.vertex_normals[fore]).mean()
 

@@ -422,14 +422,13 @@ def _outline(leg, section, side, previous, hand=None):
         radii[_angle_bin(_polar(hand, section, side)[0])] = np.nan
     known = np.flatnonzero(np.isfinite(radii))
     if 3 <= len(known) < OUTLINE_BINS:
-        runs = (np.roll(known, -1) - known) % OUTLINE_BINS
-        for start, run in zip(known[runs > 1], runs[runs > 1]):
-            if run <= OUTLINE_FILL + 1:
-                end = (start + run) % OUTLINE_BINS
-                steps = np.arange(1, run)
-                radii[(start + steps) % OUTLINE_BINS] = radii[start] + (
-                    radii[end] - radii[start]
-                ) * (steps / run)
+        bins = np.arange(OUTLINE_BINS)
+        after = np.searchsorted(known, bins)
+        # the bins from the known one before each bin to the known one after it
+        span = (known[after % len(known)] - known[after - 1]) % OUTLINE_BINS
+        short = np.isnan(radii) & (span <= OUTLINE_FILL + 1)
+        between = np.interp(bins, known, radii[known], period=OUTLINE_BINS)
+        radii[short] = between[short]
     if previous is not None:
         radii = np.where(np.isfinite(radii), radii, previous)
     return radii
@@ -452,8 +451,7 @@ def _off_the_outline(leg, last, outline, side, cell):
         return leg, leg[:0]
     pieces = connected_pieces(leg[outside, :2], cell)
     sizes = np.bincount(pieces)
-    highest = np.full(len(sizes), -np.inf)
-    np.maximum.at(highest, pieces, excess[outside])
+    _, highest = group_range(pieces, excess[outside])
     hand = np.zeros(len(leg), dtype=bool)
     hand[np.flatnonzero(outside)] = (sizes[pieces] >= 5) & (
         highest[pieces] >= tolerance + HAND_PROUD

@@ -430,32 +430,33 @@ def _clear_of_body(phenotype, local_changes, pose, body):
     rests on it. The search goes up in 2° steps and stops at the first of
     them 15° or more higher (16°): a forearm bent into a big belly is not
     cleared by raising the arm."""
-    low = np.array(pose.arm_abduction)
 
-    def depth(abduction):
+    def too_deep(body):
+        return np.array(yardstick.forearm_depth(body)) > PRESS_DEPTH
+
+    def posed(abduction):
         moved = dataclasses.replace(pose, arm_abduction=tuple(float(v) for v in abduction))
-        moved_body = make_body(phenotype, local_changes, moved)
-        return np.array(yardstick.forearm_depth(moved_body)) > PRESS_DEPTH, moved, moved_body
+        return moved, make_body(phenotype, local_changes, moved)
 
-    deep = np.array(yardstick.forearm_depth(body)) > PRESS_DEPTH
+    deep = too_deep(body)
     if not deep.any():
         return pose, body
     # deep arms go up 2° at a time until clear, then halve the step
+    low = np.array(pose.arm_abduction)
     high = low.copy()
     clear = ~deep
     for _ in range(8):
         high = np.where(clear, high, high + 2.0)
-        clear = ~depth(high)[0] | (high >= low + 15.0)
+        clear = ~too_deep(posed(high)[1]) | (high >= low + 15.0)
         if clear.all():
             break
     low = np.where(deep, high - 2.0, low)
     while np.any(deep & (high - low > 0.1)):
         middle = np.where(deep, (low + high) / 2, high)
-        too_deep = depth(middle)[0]
-        low = np.where(deep & too_deep, middle, low)
-        high = np.where(deep & ~too_deep, middle, high)
-    _, pose, body = depth(np.where(deep, high, low))
-    return pose, body
+        still = too_deep(posed(middle)[1])
+        low = np.where(deep & still, middle, low)
+        high = np.where(deep & ~still, middle, high)
+    return posed(high)
 
 
 def _reshape(phenotype, local_changes, person, spec, rng):

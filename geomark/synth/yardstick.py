@@ -21,6 +21,7 @@ construction, and :func:`girths` measures them.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -252,15 +253,29 @@ def jitter_shape(phenotype, spec, rng):
     return out
 
 
-def arm_vertices():
-    """(v,) bool: the anny vertices skinned mostly to an arm (upper arm to fingertips)."""
-    from .body import _subtrees, body_model
+@functools.cache
+def _skinned_to(bones):
+    """(v,) bool, read-only: the anny vertices skinned mostly to one of
+    ``bones`` (a tuple of bone labels); the model is fixed, so it is cached."""
+    from .body import body_model
 
     model = body_model()
-    labels = model.bone_labels
-    arm = {labels.index(b) for side in "LR" for b in _subtrees(model)[f"upperarm01.{side}"]}
     dominant = np.asarray(model.dense_vertex_bone_weights.argmax(dim=1))
-    return np.isin(dominant, sorted(arm))
+    mask = np.isin(dominant, [model.bone_labels.index(b) for b in bones])
+    mask.setflags(write=False)
+    return mask
+
+
+def _below(bone):
+    """The vertices of ``bone`` and every bone under it (:func:`_skinned_to`)."""
+    from .body import _subtrees, body_model
+
+    return _skinned_to(tuple(_subtrees(body_model())[bone]))
+
+
+def arm_vertices():
+    """(v,) bool: the anny vertices skinned mostly to an arm (upper arm to fingertips)."""
+    return _below("upperarm01.L") | _below("upperarm01.R")
 
 
 def hand_thigh_gap(body):
@@ -271,17 +286,11 @@ def hand_thigh_gap(body):
     """
     from scipy.spatial import cKDTree
 
-    from .body import _subtrees, body_model
-
-    model = body_model()
-    labels = model.bone_labels
-    dominant = np.asarray(model.dense_vertex_bone_weights.argmax(dim=1))
-    subtrees = _subtrees(model)
     out = []
     for side in "LR":
-        fore = np.isin(dominant, [labels.index(b) for b in subtrees[f"lowerarm01.{side}"]])
-        thigh = np.isin(dominant, [labels.index(f"upperleg0{i}.{side}") for i in (1, 2)])
-        out.append(float(cKDTree(body.vertices[thigh]).query(body.vertices[fore])[0].min()))
+        fore = body.vertices[_below(f"lowerarm01.{side}")]
+        thigh = body.vertices[_skinned_to((f"upperleg01.{side}", f"upperleg02.{side}"))]
+        out.append(float(cKDTree(thigh).query(fore)[0].min()))
     return tuple(out)
 
 
@@ -298,22 +307,15 @@ def forearm_depth(body):
     import trimesh
     from scipy.spatial import cKDTree
 
-    from .body import _subtrees, body_model
-
-    model = body_model()
-    labels = model.bone_labels
-    dominant = np.asarray(model.dense_vertex_bone_weights.argmax(dim=1))
-    subtrees = _subtrees(model)
-    normals = trimesh.Trimesh(body.vertices, body.faces, process=False).vertex_normals
     rest = ~arm_vertices()
-    tree = cKDTree(body.vertices[rest])
+    surface = body.vertices[rest]
+    normals = trimesh.Trimesh(body.vertices, body.faces, process=False).vertex_normals[rest]
+    tree = cKDTree(surface)
     out = []
     for side in "LR":
-        fore = np.isin(dominant, [labels.index(b) for b in subtrees[f"lowerarm01.{side}"]])
-        points = body.vertices[fore]
+        points = body.vertices[_below(f"lowerarm01.{side}")]
         _, nearest = tree.query(points)
-        surface = body.vertices[rest][nearest]
-        behind = -np.einsum("ij,ij->i", points - surface, normals[rest][nearest])
+        behind = -np.einsum("ij,ij->i", points - surface[nearest], normals[nearest])
         out.append(float(max(behind.max(), 0.0)))
     return tuple(out)
 
