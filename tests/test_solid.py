@@ -466,6 +466,56 @@ def test_the_buttock_is_the_back_profiles_highest_point_below_the_small_of_the_b
     assert buttock_height(parts_of(flat), flat) is None
 
 
+def _legs_into_a_pelvis(h, crotch, *, meet=None, spacing=4.0, rng=None):
+    """Two thighs (80 mm radius) 30 mm apart up to ``crotch``, a pelvis above
+    it; with ``meet`` the thighs touch from that height up (no gap)."""
+    legs = []
+    for side in (1, -1):
+        if meet is None:
+            legs.append(_tube((side * 95.0, 0.0), (80.0, 80.0), 0.30 * h, crotch, spacing))
+        else:
+            legs.append(_tube((side * 95.0, 0.0), (80.0, 80.0), 0.30 * h, meet, spacing))
+            legs.append(_tube((side * 80.0, 0.0), (80.0, 80.0), meet, crotch, spacing))
+    points = np.concatenate(legs + [_tube((0.0, 0.0), (180.0, 110.0), crotch, 0.62 * h, spacing)])
+    if rng is not None:
+        points += rng.normal(0.0, 1.0, points.shape)  # a scanner's noise across the view
+    return points
+
+
+@pytest.mark.parametrize("spacing", [4.0, 9.0])
+def test_the_crotch_is_where_the_gap_between_the_thighs_closes(spacing):
+    from geomark.solid.joints import (
+        CROTCH_TO_HIP,
+        CROTCH_WEIGHT,
+        HIP_HEIGHT,
+        crotch_height,
+        hip_height,
+    )
+    from geomark.solid.parts import Parts
+
+    h = 1700.0
+
+    def parts_of(points):
+        return Parts(h, 0.0, 0.45 * h, 0.85 * h, False, {}, {}, np.empty((0, 3)), points)
+
+    rng = np.random.default_rng(3)
+    rule = HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * 500.0
+    hips = []
+    for crotch in (0.47 * h, 0.47 * h + 40.0):
+        points = _legs_into_a_pelvis(h, crotch, spacing=spacing, rng=rng)
+        found = crotch_height(parts_of(points), points)
+        assert found == pytest.approx(crotch, abs=0.006 * h)
+        hips.append(hip_height(parts_of(points), points, 500.0))
+        expected = CROTCH_WEIGHT * (found + CROTCH_TO_HIP * h) + (1 - CROTCH_WEIGHT) * rule
+        assert hips[-1] == pytest.approx(expected)
+    # the hip follows the crotch by the crotch's weight
+    assert hips[1] - hips[0] == pytest.approx(CROTCH_WEIGHT * 40.0, abs=0.006 * h)
+    # thighs meeting from 0.40 of stature up: no crotch read, the rule alone
+    points = _legs_into_a_pelvis(h, 0.47 * h, meet=0.40 * h, spacing=spacing, rng=rng)
+    assert crotch_height(parts_of(points), points) is None
+    assert hip_height(parts_of(points), points, 500.0) == rule
+
+
 def test_group_quantile_matches_numpy():
     from geomark.solid.sections import group_quantile
 

@@ -33,6 +33,7 @@ from scipy.spatial import cKDTree
 
 from ..markers import FLAG_CUES_DISAGREE, FLAG_INFERRED, MARKER_NAMES
 from ..preprocess import connected_pieces
+from ..preprocess import point_spacing as measure_spacing
 from .parts import MAX_LIMB_WIDTH, centre_line
 from .sections import circle_centre, group_quantile, sphere_fit
 
@@ -82,6 +83,31 @@ HIP_HEIGHT = (0.2186, 1.0598)
 BUTTOCK_RULE = (0.110, 0.804, -6.1)
 LUMBAR_BAND = (0.56, 0.70)
 HIP_UNDER_TROCHANTERION = 0.0143
+#: The crotch, seen from any side that looks between the legs: the lowest
+#: height from which the gap between the thighs stays closed (no empty
+#: stretch wider than CROTCH_GAP point spacings within CROTCH_NEAR of the
+#: midline) for CROTCH_CLOSED, in slabs of CROTCH_SLAB (or CROTCH_SLAB_SPACINGS
+#: point spacings, for a sparse view's rows), searched in CROTCH_BAND; all of
+#: stature. In ANSUR II crotch height is the best single predictor of
+#: trochanterion height (rms 18.4 mm, against 26.1 for stature and 20.0 for
+#: stature and the knee). A gap that closes lower than CROTCH_LOWEST is the
+#: thighs meeting, not the crotch (0.449 of stature is ANSUR II's 1st
+#: percentile, 0.436 its 0.1st); then the crotch is not used. Otherwise the
+#: hip joint centre's height is CROTCH_WEIGHT of (crotch + CROTCH_TO_HIP) and
+#: the rest the rule above (tune population: the median joint centre is
+#: 0.0395 of stature above the crotch found; the hips' mean error went from
+#: 16.2 to 14.4 mm and the mean over all markers from 12.03 to 11.76; weights
+#: 0.4-0.7 gave the same mean within 0.04 mm, the lowest crotch at 0.44 or
+#: 0.46 of stature 0.06 mm more).
+CROTCH_BAND = (0.33, 0.56)
+CROTCH_NEAR = (0.03, 0.06)
+CROTCH_SLAB = 0.006
+CROTCH_SLAB_SPACINGS = 1.5
+CROTCH_GAP = 1.5
+CROTCH_CLOSED = 0.04
+CROTCH_LOWEST = 0.45
+CROTCH_TO_HIP = 0.0395
+CROTCH_WEIGHT = 0.6
 HIP_WIDTH = 0.42
 #: The pelvis' depth is read within this share of its half width of the midline.
 PELVIS_CENTRAL = 0.6
@@ -265,9 +291,51 @@ def hip_height(parts, points, knees):
     h = parts.stature
     buttock = buttock_height(parts, points) if parts.all_round else None
     if buttock is None:
-        return HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * knees
-    a, b, c = BUTTOCK_RULE
-    return a * h + b * buttock + c - HIP_UNDER_TROCHANTERION * h
+        rule = HIP_HEIGHT[0] * h + HIP_HEIGHT[1] * knees
+    else:
+        a, b, c = BUTTOCK_RULE
+        rule = a * h + b * buttock + c - HIP_UNDER_TROCHANTERION * h
+    crotch = crotch_height(parts, points)
+    if crotch is None:
+        return rule
+    return CROTCH_WEIGHT * (crotch + CROTCH_TO_HIP * h) + (1 - CROTCH_WEIGHT) * rule
+
+
+def crotch_height(parts, points):
+    """Height where the gap between the thighs closes, mm, or None.
+
+    Per slab of :data:`CROTCH_SLAB` (half a slab apart) in
+    :data:`CROTCH_BAND`, the widest empty stretch between the points within
+    ``CROTCH_NEAR[1]`` of the midline whose middle lies within
+    ``CROTCH_NEAR[0]`` of it; a slab is closed when that stretch is under
+    :data:`CROTCH_GAP` point spacings. The crotch is the lowest closed slab
+    from which :data:`CROTCH_CLOSED` of closed slabs follow; None when there
+    is none, or when it lies under :data:`CROTCH_LOWEST` (thighs that meet).
+    """
+    h = parts.stature
+    spacing = measure_spacing(points)
+    # a sparse scan's slabs must hold whole rows of points
+    step = max(CROTCH_SLAB * h, CROTCH_SLAB_SPACINGS * spacing)
+    lows = np.arange(CROTCH_BAND[0] * h, CROTCH_BAND[1] * h, step / 2)
+    x = points[:, 0] - parts.midline
+    near = (np.abs(x) < CROTCH_NEAR[1] * h) & (points[:, 2] >= lows[0])
+    near &= points[:, 2] < lows[-1] + step
+    x, z = x[near], points[near, 2]
+    reach = CROTCH_NEAR[1] * h
+    widest = CROTCH_GAP * spacing
+    closed = np.zeros(len(lows), dtype=bool)
+    for k, low in enumerate(lows):
+        edges = np.concatenate([[-reach], np.sort(x[(z >= low) & (z < low + step)]), [reach]])
+        middles = (edges[1:] + edges[:-1]) / 2
+        central = np.abs(middles) < CROTCH_NEAR[0] * h
+        closed[k] = not central.any() or np.diff(edges)[central].max() < widest
+    run = int(round(CROTCH_CLOSED * h / (step / 2)))
+    # closed[k] and the run after it all closed
+    starts = np.flatnonzero(np.convolve(closed, np.ones(run, dtype=int), "valid") == run)
+    if not len(starts):
+        return None
+    crotch = float(lows[starts[0]] + step / 2)
+    return crotch if crotch >= CROTCH_LOWEST * h else None
 
 
 def buttock_height(parts, points, step=0.002, smooth=0.006):
