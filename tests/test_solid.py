@@ -542,6 +542,35 @@ def test_no_legs_is_not_a_person():
 # --- joints -----------------------------------------------------------------
 
 
+def test_the_ears_follow_a_head_tilted_sideways():
+    from geomark.solid.joints import head_centre
+    from geomark.solid.parts import Parts
+
+    h = 1700.0
+    rng = np.random.default_rng(5)
+    # a neck (55 mm radius) from 1450 mm up into a head sphere (90 mm) centred at 1610 mm
+    neck = _tube((0.0, 0.0), (55.0, 55.0), 1450.0, 1540.0)
+    sphere = rng.normal(size=(4000, 3))
+    sphere = 90.0 * sphere / np.linalg.norm(sphere, axis=1, keepdims=True) + [0.0, 0.0, 1610.0]
+    upright = np.concatenate([neck, sphere[sphere[:, 2] > 1540.0]])
+    pivot = np.array([0.0, 0.0, 1450.0])
+
+    def ears(points):
+        return head_centre(Parts(h, 0.0, 0.45 * h, 1450.0, True, {}, {}, points, np.empty((0, 3))))
+
+    straight = ears(upright)
+    for tilt in np.radians([20.0, -25.0]):
+        # head and neck tilted sideways about the neck's base: the marker
+        # between the ears turns with them (a fixed downward offset from the
+        # sphere's centre would be 4.7 mm off at 20 degrees)
+        c, s = np.cos(tilt), np.sin(tilt)
+        turn = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+        tilted = ears((upright - pivot) @ turn.T + pivot)
+        # (within 2.5 mm: the neck's horizontal section of a tilted neck lies a
+        # little off its axis)
+        np.testing.assert_allclose(tilted, (straight - pivot) @ turn.T + pivot, atol=2.5)
+
+
 def test_the_knee_is_placed_between_its_height_and_the_legs_bend():
     from geomark.solid.joints import KNEE_BEND_BELOW, KNEE_HEIGHT, knee_height
 

@@ -218,8 +218,15 @@ SHOULDER_WITH_ARM = (-0.0054, -0.0034)
 #: 0.025-0.005 below the top: 8.9 and 9.1).
 BAND_BELOW_TOP = (0.032, 0.012)
 MARKER_LATERAL = (0.0263, 0.6264, 0.0222)
-#: The head marker (between the ears) from the head sphere's centre, of stature.
-HEAD_OFFSET = (0.0, 0.0, -0.008)
+#: The head marker (between the ears) lies HEAD_DOWN of stature under the
+#: head sphere's centre along the head's axis: from the centre of the neck's
+#: section (the head's points within HEAD_AXIS_FROM of stature above the
+#: neck) to the sphere's centre, in the frontal plane, so a head tilted
+#: sideways carries the ears sideways (tune population: the head's error
+#: 3.8 -> 3.4 mm on the four-head scans, 10.9 -> 10.2 on the single views;
+#: half the tilt read gave 3.5 and 10.5).
+HEAD_DOWN = 0.008
+HEAD_AXIS_FROM = 0.02
 #: ... and, on an all-round scan, this much further forward: the sphere's
 #: centre lies 4.2 mm (sd 0.7) behind the marker on tune's 105 four-head
 #: scans. A single view's sphere, fitted to the face alone, lies in front
@@ -770,15 +777,21 @@ def _half_breadth(band, side, midline):
 
 
 def head_centre(parts):
-    """The centre of the sphere through the head's points, offset to the ears."""
+    """The centre of the sphere through the head's points, offset to the ears
+    along the head's axis (:data:`HEAD_DOWN`)."""
     head = parts.head
     if len(head) < 20:
         return np.full(3, np.nan)
     mean = head.mean(axis=0)
     fit = sphere_fit(head)
-    centre = mean if fit is None or np.linalg.norm(fit[0] - mean) > 0.1 * parts.stature else fit[0]
+    h = parts.stature
+    centre = mean if fit is None or np.linalg.norm(fit[0] - mean) > 0.1 * h else fit[0]
+    neck = head[head[:, 2] < parts.neck + HEAD_AXIS_FROM * h]
+    axis = centre - neck.mean(axis=0) if len(neck) >= 10 else np.array([0.0, 0.0, 1.0])
+    tilt = np.arctan2(axis[0], axis[2])
     forward = HEAD_FORWARD if parts.all_round else 0.0
-    return centre + (np.asarray(HEAD_OFFSET) - [0.0, forward, 0.0]) * parts.stature
+    down = HEAD_DOWN * h * np.array([np.sin(tilt), 0.0, np.cos(tilt)])
+    return centre - down - [0.0, forward * h, 0.0]
 
 
 def knee_height(leg, h):
