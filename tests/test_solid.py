@@ -842,6 +842,36 @@ def test_a_single_views_ankles_go_further_back_than_its_knees(sample_parts):
             )
 
 
+def test_a_single_views_shoulders_and_wrists_are_moved_out(sample_parts, monkeypatch):
+    # seen from the front the shoulders came out too near the midline and
+    # low, the wrists too near it and in front (tune's single views)
+    from geomark.solid import joints
+
+    prepared, parts = sample_parts
+    front = dataclasses.replace(parts, all_round=False)
+    shift = joints.SINGLE_VIEW_SHIFT
+    moved = {f"{s}_{j}" for s in ("left", "right") for j in shift}
+    shifted = {
+        view: joint_markers(p, prepared.points)[0] for view, p in (("all", parts), ("one", front))
+    }
+    monkeypatch.setattr(joints, "SINGLE_VIEW_SHIFT", {})
+    plain = {
+        view: joint_markers(p, prepared.points)[0] for view, p in (("all", parts), ("one", front))
+    }
+    np.testing.assert_array_equal(shifted["all"], plain["all"])
+    h = prepared.stature
+    for i, name in enumerate(MARKER_NAMES):
+        if name not in moved:
+            np.testing.assert_array_equal(shifted["one"][i], plain["one"][i])
+            continue
+        side, joint = name.split("_")
+        out, back, up = (
+            (shifted["one"][i] - plain["one"][i]) / h * [1 if side == "left" else -1, 1, 1]
+        )
+        np.testing.assert_allclose([out, back, up], shift[joint])
+        assert out > 0.003
+
+
 def test_an_arm_too_short_to_follow_is_inferred_straight_below_the_shoulder(sample_parts):
     prepared, parts = sample_parts
     stump = parts.arms[1][parts.arms[1][:, 2] > 0.72 * prepared.stature]  # the upper arm's top

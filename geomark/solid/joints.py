@@ -25,6 +25,7 @@ are fractions of stature or of the part's own size; they are fitted on the
 
 from __future__ import annotations
 
+import itertools
 import typing
 
 import numpy as np
@@ -232,6 +233,15 @@ HEAD_AXIS_FROM = 0.02
 #: scans. A single view's sphere, fitted to the face alone, lies in front
 #: by an amount that differs between the populations: it gets none.
 HEAD_FORWARD = 0.0024
+#: A single view's shoulder and wrist markers are moved on by these (outwards,
+#: backwards, up; of stature): on tune's 35 single views (70 arms) they came
+#: out by these amounts too near the midline, low (shoulders) and in front
+#: (wrists), mean over the arms; on its four-head scans by under 0.0015.
+#: (Why was not measured. Seen from the front the top and the sides of a
+#: silhouette lose about half a pixel, 4-5 mm; the wrists' depth, a front
+#: half moved back by pi r / 4, reads their radius across the view, which
+#: also loses a pixel.)
+SINGLE_VIEW_SHIFT = {"shoulder": (0.0034, 0.0, 0.0030), "wrist": (0.0039, 0.0033, 0.0)}
 
 
 def joint_markers(parts, points):
@@ -286,6 +296,11 @@ def joint_markers(parts, points):
                 flags[f"{name}_wrist"].append(FLAG_INFERRED)
         out.update({f"{name}_shoulder": shoulder, f"{name}_elbow": elbow, f"{name}_wrist": wrist})
     out["head"] = head_centre(parts)
+    if not parts.all_round:
+        for (side, name), (joint, shift) in itertools.product(
+            ((1, "left"), (-1, "right")), SINGLE_VIEW_SHIFT.items()
+        ):
+            out[f"{name}_{joint}"] = out[f"{name}_{joint}"] + np.multiply(shift, [side, 1, 1]) * h
     for name, point in out.items():
         if not np.all(np.isfinite(point)):
             flags[name].append("not_found")
