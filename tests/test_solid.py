@@ -572,7 +572,13 @@ def test_the_ears_follow_a_head_tilted_sideways():
 
 
 def test_the_knee_is_placed_between_its_height_and_the_legs_bend():
-    from geomark.solid.joints import KNEE_BEND_BELOW, KNEE_HEIGHT, knee_height
+    from geomark.solid.joints import (
+        KNEE_BEND_BELOW,
+        KNEE_BEND_WEIGHT,
+        KNEE_HEIGHT,
+        SINGLE_VIEW_KNEE,
+        knee_height,
+    )
 
     h = 1700.0
     z = np.arange(100.0, 800.0, 10.0)
@@ -580,8 +586,13 @@ def test_the_knee_is_placed_between_its_height_and_the_legs_bend():
         # the sections' centre moves 30 mm forwards round the bend
         forwards = -15 * np.tanh((z - bend) / 30)
         leg = np.column_stack([z, np.zeros_like(z), forwards, np.full_like(z, 50)])
-        expected = 0.5 * KNEE_HEIGHT * h + 0.5 * (bend + KNEE_BEND_BELOW * h)
+        w = KNEE_BEND_WEIGHT
+        expected = (1 - w) * KNEE_HEIGHT * h + w * (bend + KNEE_BEND_BELOW * h)
         assert knee_height(leg, h) == pytest.approx(expected, abs=3.0)
+        # a single view's bend, read on the sections' front halves, lies lower
+        w, lower = SINGLE_VIEW_KNEE
+        expected = (1 - w) * KNEE_HEIGHT * h + w * (bend + (KNEE_BEND_BELOW + lower) * h)
+        assert knee_height(leg, h, all_round=False) == pytest.approx(expected, abs=3.0)
     short = np.column_stack([z[z < 450], np.zeros(35), np.zeros(35), np.full(35, 50)])
     assert knee_height(short, h) == KNEE_HEIGHT * h
 
@@ -818,11 +829,15 @@ def test_a_single_front_view_still_gives_every_marker(sample):
     assert errors.mean() < 35.0, dict(zip(MARKER_NAMES, errors.round(1)))
 
 
-def test_a_single_views_ankles_go_further_back_than_its_knees(sample_parts):
+def test_a_single_views_ankles_go_further_back_than_its_knees(sample_parts, monkeypatch):
     # the front halves of the sections are centred in front of the axis, the
     # ankles' more so (tune and report: 5 mm more, after the knees' offset)
+    from geomark.solid import joints
     from geomark.solid.joints import ANKLE_READ
 
+    # the knees read at the same height both ways (a single view's knee
+    # height weighs its bend differently: test_the_knee_is_placed_between_...)
+    monkeypatch.setattr(joints, "SINGLE_VIEW_KNEE", (joints.KNEE_BEND_WEIGHT, 0.0))
     prepared, parts = sample_parts
     all_round, _ = joint_markers(parts, prepared.points)
     front, _ = joint_markers(dataclasses.replace(parts, all_round=False), prepared.points)

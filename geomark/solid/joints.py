@@ -44,12 +44,19 @@ KNEE_HEIGHT = 0.2895
 #: Below the knee the calf lies behind the leg's axis, above it the thigh in
 #: front: going up, the sections' centre moves forwards fastest (smoothed
 #: over KNEE_SMOOTH) in KNEE_BAND, KNEE_BEND_BELOW under the joint. The knee's
-#: height is the mean of that and KNEE_HEIGHT (fitted on the tune
-#: population: 11.7 mm rms against 16.7 for KNEE_HEIGHT alone and 15.9 for
-#: the bend alone, whose errors are nearly independent); all of stature.
+#: height weighs that bend by KNEE_BEND_WEIGHT and KNEE_HEIGHT by the rest:
+#: the two cues' errors are independent (rank correlation -0.04 on the tune
+#: population's 210 four-head knees, sd 11.3 mm for the bend and 16.3 for
+#: the fraction), so each is weighed by the other's variance. A single view
+#: sees only the front halves of the sections: its bend lies
+#: SINGLE_VIEW_KNEE[1] lower (10 mm on tune's 70 single-view knees, sd 21
+#: against 24 for the fraction, correlated 0.26), and it weighs
+#: SINGLE_VIEW_KNEE[0] by the same rule. All of stature.
 KNEE_BAND = (0.25, 0.33)
 KNEE_SMOOTH = 0.01
 KNEE_BEND_BELOW = 0.0185
+KNEE_BEND_WEIGHT = 0.675
+SINGLE_VIEW_KNEE = (0.59, 0.0057)
 #: The leg's centre at the ankle is read on the shank this far above it (of stature).
 ANKLE_READ = 0.035
 #: The joint centres lie behind (+) the centre of the leg's section at their
@@ -278,7 +285,9 @@ def joint_markers(parts, points):
         out[f"{name}_ankle"] = _leg_joint(
             leg, ANKLE_HEIGHT * h, ANKLE_READ * h, ANKLE_BACK + ankle_view, h
         )
-        out[f"{name}_knee"] = _leg_joint(leg, knee_height(leg, h), 0.0, KNEE_BACK + view, h)
+        out[f"{name}_knee"] = _leg_joint(
+            leg, knee_height(leg, h, parts.all_round), 0.0, KNEE_BACK + view, h
+        )
     hip_z = hip_height(parts, points, np.mean([out["left_knee"][2], out["right_knee"][2]]))
     for side, name in ((1, "left"), (-1, "right")):
         out[f"{name}_hip"] = hip_centre(parts, side, hip_z)
@@ -809,15 +818,17 @@ def head_centre(parts):
     return centre - down - [0.0, forward * h, 0.0]
 
 
-def knee_height(leg, h):
-    """A knee joint centre's height from its leg's sections (z, x, y, r rows)."""
+def knee_height(leg, h, all_round=True):
+    """A knee joint centre's height from its leg's sections (z, x, y, r rows),
+    seen all round or (``all_round`` False) from the front only."""
     z = np.arange(KNEE_BAND[0] - 0.05, KNEE_BAND[1] + 0.05, 0.001) * h
     inside = (z >= KNEE_BAND[0] * h) & (z <= KNEE_BAND[1] * h)
     if leg[0, 0] > z[inside][0] or leg[-1, 0] < z[inside][-1]:
         return KNEE_HEIGHT * h  # the leg's sections do not span the knee
     y = gaussian_filter1d(np.interp(z, leg[:, 0], leg[:, 2]), KNEE_SMOOTH * h / (0.001 * h))
     bend = z[inside][np.argmin(np.gradient(y, z)[inside])]
-    return 0.5 * KNEE_HEIGHT * h + 0.5 * (bend + KNEE_BEND_BELOW * h)
+    weight, lower = (KNEE_BEND_WEIGHT, 0.0) if all_round else SINGLE_VIEW_KNEE
+    return (1 - weight) * KNEE_HEIGHT * h + weight * (bend + (KNEE_BEND_BELOW + lower) * h)
 
 
 def _leg_joint(leg, z, above, back, h):
