@@ -45,7 +45,7 @@ KNEE_HEIGHT = 0.2895
 #: front: going up, the sections' centre moves forwards fastest (smoothed
 #: over KNEE_SMOOTH) in KNEE_BAND, KNEE_BEND_BELOW under the joint. The knee's
 #: height weighs that bend by KNEE_BEND_WEIGHT and KNEE_HEIGHT by the rest:
-#: the two cues' errors are independent (rank correlation -0.04 on the tune
+#: the two cues' errors are independent (correlation -0.04 on the tune
 #: population's 210 four-head knees, sd 11.3 mm for the bend and 16.3 for
 #: the fraction), so each is weighed by the other's variance. A single view
 #: sees only the front halves of the sections: its bend lies
@@ -102,11 +102,11 @@ HIP_UNDER_TROCHANTERION = 0.0143
 #: thighs meeting, not the crotch (0.449 of stature is ANSUR II's 1st
 #: percentile, 0.436 its 0.1st); then the crotch is not used. Otherwise the
 #: hip joint centre's height is CROTCH_WEIGHT of (crotch + CROTCH_TO_HIP) and
-#: the rest the rule above (tune population: the median joint centre is
-#: 0.0395 of stature above the crotch found; the hips' mean error went from
-#: 16.2 to 14.4 mm and the mean over all markers from 12.03 to 11.76; weights
-#: 0.4-0.7 gave the same mean within 0.04 mm, the lowest crotch at 0.44 or
-#: 0.46 of stature 0.06 mm more).
+#: the rest the rule above (tune population: the four-head scans' median
+#: joint centre is 0.0395 of stature above the crotch found; the hips' mean
+#: error went from 16.2 to 14.4 mm and the mean over all markers from 12.03
+#: to 11.76; weights 0.4-0.7 gave the same mean within 0.04 mm, the lowest
+#: crotch at 0.44 or 0.46 of stature 0.06 mm more).
 CROTCH_BAND = (0.33, 0.56)
 CROTCH_NEAR = (0.03, 0.06)
 CROTCH_SLAB = 0.006
