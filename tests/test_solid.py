@@ -684,6 +684,7 @@ def test_the_shoulder_marker_moves_with_the_arms_angle_and_the_chain_keeps_its_a
         sine = joints.upper_arm_angle(cloud, line, along, side, h)
         monkeypatch.setattr(joints, "SHOULDER_WITH_ARM", (0.0, 0.0))
         monkeypatch.setattr(joints, "MARKER_LATERAL", joints.MARKER_LATERAL[:2] + (0.0,))
+        monkeypatch.setattr(joints, "MARKER_WITH_ELBOW", (joints.MARKER_WITH_ELBOW[0], 0.0))
         unmoved, same_elbow, same_wrist, _ = joints.arm_joints(swung, side, prepared.points)
         monkeypatch.undo()
         move = shoulder - unmoved
@@ -697,6 +698,37 @@ def test_the_shoulder_marker_moves_with_the_arms_angle_and_the_chain_keeps_its_a
         # the anchor itself is left where the chain found it (only moved sideways, below)
         anchor = joints.shoulder_centre(swung, side, prepared.points, sine)
         np.testing.assert_allclose(unmoved[1:], anchor[1:])
+
+
+def test_the_shoulder_marker_comes_in_with_the_upper_arms_angle_to_the_elbow(sample_parts):
+    # where the elbow was found, the upper arm's angle is read from the
+    # anchor to the elbow (the centre line's own direction scatters for
+    # raised arms), and the marker comes in by MARKER_WITH_ELBOW per unit sine
+    from geomark.solid import joints
+
+    prepared, parts = sample_parts
+    h = prepared.stature
+    angle, per_sine = joints.MARKER_WITH_ELBOW
+    for side in (1, -1):
+        shoulder, elbow, _, _ = joints.arm_joints(parts, side, prepared.points)
+        anchor = joints.arm_line(parts, side, prepared.points).anchor
+        sine = joints.upper_arm_angle(
+            *joints.arm_centre_line(parts.arms[side], h)[:3], side, h
+        )  # fmt: skip
+        markers = {}
+        for degrees in (10.0, 40.0):
+            a = np.radians(degrees)
+            at = anchor + 0.136 * h * np.array([side * np.sin(a), 0.0, -np.cos(a)])
+            markers[degrees] = joints.shoulder_marker(
+                parts, side, prepared.points, anchor, sine, elbow=at
+            )  # fmt: skip
+        inward = side * (markers[10.0][0] - markers[40.0][0])
+        expected = per_sine * (np.sin(np.radians(40.0)) - np.sin(np.radians(10.0))) * h
+        assert inward == pytest.approx(expected)
+        np.testing.assert_allclose(markers[10.0][1:], markers[40.0][1:])
+        # arm_joints places the marker by its own elbow
+        found = joints.shoulder_marker(parts, side, prepared.points, anchor, sine, elbow=elbow)
+        np.testing.assert_allclose(shoulder, found)
 
 
 def test_shoulders_carried_sideways_over_the_trunks_midline_move_their_markers(sample_parts):

@@ -226,6 +226,17 @@ SHOULDER_WITH_ARM = (-0.0054, -0.0034)
 #: 0.025-0.005 below the top: 8.9 and 9.1).
 BAND_BELOW_TOP = (0.032, 0.012)
 MARKER_LATERAL = (0.0263, 0.6264, 0.0222)
+#: Where the elbow was found, the upper arm's angle is read from the chain's
+#: anchor to the elbow joint in the front view, which follows the true upper
+#: arm (correlation 0.989 and a 3 degree sd on tune's 164 four-head arms)
+#: better than the centre line's main direction (0.883; 6-15 degrees sd, the
+#: most for arms raised 40-50 degrees, whose markers came out 14.5 mm too
+#: far out). The marker then lies MARKER_WITH_ELBOW[1] of stature nearer the
+#: midline per unit of that angle's sine beyond MARKER_WITH_ELBOW[0]
+#: degrees, instead of MARKER_LATERAL[2] per unit beyond SHOULDER_ARM_ANGLE
+#: (tune: the shoulders 13.2 -> 12.4 mm; 16 or 18 degrees within 0.01 mm
+#: of it, 0.02 or 0.03 a unit 0.25 and 0.07 mm more).
+MARKER_WITH_ELBOW = (17.0, 0.025)
 #: The head marker (between the ears) lies HEAD_DOWN of stature under the
 #: head sphere's centre along the head's axis: from the centre of the neck's
 #: section (the head's points within HEAD_AXIS_FROM of stature above the
@@ -455,6 +466,7 @@ def arm_joints(parts, side, points):
         anchor = shoulder_centre(parts, side, points)
         return shoulder_marker(parts, side, points, anchor, None), None, None, {}
     cloud, line, along, shoulder, upper_arm_sin, radius = arm
+    # the marker without the elbow, for an arm that ends short of one
     marker = shoulder_marker(parts, side, points, shoulder, upper_arm_sin)
     # the elbow is looked for no nearer the arm's end than a hand's length
     hand_along = along[-1] - HAND_LENGTH * h
@@ -483,6 +495,7 @@ def arm_joints(parts, side, points):
     elbow_joint = limb_centre(cloud, line, elbow, radius) + radius * np.array(
         [-side * ELBOW_IN, ELBOW_BACK, 0.0]
     )
+    marker = shoulder_marker(parts, side, points, shoulder, upper_arm_sin, elbow=elbow_joint)
     beyond = along >= elbow_along
     if np.linalg.norm(line[beyond] - elbow, axis=1).max() < FOREARM_SEEN * FOREARM * h:
         return marker, elbow_joint, None, _sorted_flags(flags)
@@ -586,13 +599,16 @@ def _sorted_flags(flags):
     return {joint: tuple(sorted(f)) for joint, f in flags.items() if f}
 
 
-def shoulder_marker(parts, side, points, anchor, upper_arm_sin):
+def shoulder_marker(parts, side, points, anchor, upper_arm_sin, *, elbow=None):
     """The shoulder joint centre from the arm chain's ``anchor``
     (:func:`shoulder_centre`): moved back and up with the upper arm's angle
     (:data:`SHOULDER_WITH_ARM`; not when ``upper_arm_sin`` is None), and
     placed sideways by :data:`MARKER_LATERAL` from the breadth of the band
     just below the top of the shoulder (:data:`BAND_BELOW_TOP`), which rises
-    with the shoulder when it is shrugged, and with that band's own middle."""
+    with the shoulder when it is shrugged, and with that band's own middle;
+    brought in for a raised arm by the angle from the anchor to the
+    ``elbow`` joint where one was found (:data:`MARKER_WITH_ELBOW`), else by
+    the centre line's (``upper_arm_sin``)."""
     h = parts.stature
     raised = _raised(upper_arm_sin)
     back, up = SHOULDER_WITH_ARM
@@ -609,7 +625,14 @@ def shoulder_marker(parts, side, points, anchor, upper_arm_sin):
     # a lean moves the band's middle, and the joint with it, off the midline
     lean = side * ((low + high) / 2 - parts.midline)
     lateral = MARKER_LATERAL[0] * h + MARKER_LATERAL[1] * (breadth - lean) + lean
-    marker[0] = parts.midline + side * (lateral - MARKER_LATERAL[2] * raised * h)
+    upper_arm = None if elbow is None else (elbow - anchor)[[0, 2]]
+    if upper_arm is not None and np.all(np.isfinite(upper_arm)) and np.hypot(*upper_arm) > 0:
+        angle, per_sine = MARKER_WITH_ELBOW
+        beyond = side * upper_arm[0] / np.hypot(*upper_arm) - np.sin(np.radians(angle))
+        lateral -= per_sine * beyond * h
+    else:
+        lateral -= MARKER_LATERAL[2] * raised * h
+    marker[0] = parts.midline + side * lateral
     return marker
 
 
