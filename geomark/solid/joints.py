@@ -6,7 +6,9 @@ CAESAR frame of the prepared scan:
 * **ankles, knees**: the leg's section centres (circle fits, right for a
   single view too), at the height of the joint;
 * **hips**: the hip joint centre from the pelvis - its width and depth at
-  the joint's height - as the published pelvic regressions place it;
+  the joint's height - as the published pelvic regressions place it, at a
+  height read from the buttock (or the knees) and the crotch, where the gap
+  between the thighs closes;
 * **shoulders**: the acromion - the highest point of the shoulder over the
   arm's axis - moved down by 17 % of its distance to the elbow, the
   constant-offset definition (Rab et al. 2002) the truth markers use;
@@ -14,7 +16,8 @@ CAESAR frame of the prepared scan:
   arm round its bend, back from the hand's end by the hand's length and
   on between shoulder and wrist;
 * **head**: the centre of the sphere through the head's points, which a
-  single view finds as well as an all-round scan.
+  single view finds as well as an all-round scan, offset to the ears along
+  the head's own axis.
 
 The proportions (heights of the knees and ankles, the hand's length, where
 the elbow falls between shoulder and wrist, the hip's place in the pelvis)
@@ -346,7 +349,8 @@ def hip_height(parts, points, knees):
 def crotch_height(parts, points):
     """Height where the gap between the thighs closes, mm, or None.
 
-    Per slab of :data:`CROTCH_SLAB` (half a slab apart) in
+    Per slab of :data:`CROTCH_SLAB` (at least :data:`CROTCH_SLAB_SPACINGS`
+    point spacings; half a slab apart) in
     :data:`CROTCH_BAND`, the widest empty stretch between the points within
     ``CROTCH_NEAR[1]`` of the midline whose middle lies within
     ``CROTCH_NEAR[0]`` of it; a slab is closed when that stretch is under
