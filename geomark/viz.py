@@ -140,9 +140,11 @@ def plot_solid_stages(stages, *, truth=None, path=None):
 
     Four panels in the prepared scan's frame (mm, the subject's left on the
     right of the front views): the parts found in horizontal sections, from
-    the front and from the side (legs as their section centres, each arm's
-    points and centre line, trunk and head), then the markers from the
-    front and from the side, with ``truth`` when given.
+    the front and from the side (legs as their section centres up to where
+    they meet, each arm's points and centre line, trunk and head, and the
+    crotch the hips' height reads, where the gap between the thighs closes),
+    then the markers from the front and from the side, with ``truth`` when
+    given.
 
     Parameters
     ----------
@@ -158,9 +160,11 @@ def plot_solid_stages(stages, *, truth=None, path=None):
     """
     from matplotlib.figure import Figure
 
-    from .solid.joints import arm_line
+    from .solid.joints import arm_line, crotch_height
 
     parts = stages.parts
+    # where the gap between the thighs closes: the hips' height reads it
+    crotch = crotch_height(parts, stages.prepared.points)
     fig = Figure(figsize=(13.0, 7.0), layout="constrained")
     axes = fig.subplots(1, 4, sharey=True)
     views = ((0, "front: x (+ subject's left)"), (1, "side: y (+ back)")) * 2
@@ -191,7 +195,9 @@ def plot_solid_stages(stages, *, truth=None, path=None):
                 ax.plot(followed.line[:, axis], followed.line[:, 2], "-", c="k", lw=1)
             ax.plot(leg[:, 1 + axis], leg[:, 0], "-", c=_PART_COLOURS[f"{name}_leg"], lw=1.5,
                     label=f"{name} leg")  # fmt: skip
-        ax.axhline(parts.crotch, c="tab:orange", lw=0.8, ls=":", label="crotch")
+        ax.axhline(parts.crotch, c="tab:orange", lw=0.8, ls=":", label="legs meet")
+        if crotch is not None:
+            ax.axhline(crotch, c="tab:red", lw=0.8, ls="--", label="crotch (hips)")
         ax.axhline(parts.neck, c="tab:purple", lw=0.8, ls=":", label="neck")
         ax.legend(loc="upper left", fontsize="x-small", framealpha=0.8)
     axes[0].set_ylabel("height, mm")

@@ -71,7 +71,7 @@ def test_plot_stages_draws_the_3d_methods_own_stages(tmp_path):
     assert fig.get_suptitle().startswith("geomark ") and "error vs truth" in fig.get_suptitle()
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert {"left leg", "right leg", "crotch", "neck"} <= set(legend)
+    assert {"left leg", "right leg", "legs meet", "neck"} <= set(legend)
     # the markers drawn are the estimate's, in the prepared frame
     drawn = next(line for line in fig.axes[2].lines if line.get_label() == "estimated")
     np.testing.assert_allclose(drawn.get_xdata(), stages.points[:, 0])
@@ -89,3 +89,21 @@ def test_plot_stages_draws_the_3d_methods_own_stages(tmp_path):
             and np.allclose(line.get_ydata(), arm.line[:, 2])
             for line in black
         )
+
+
+def test_the_3d_stages_show_the_crotch_the_hips_read():
+    from generic import SAMPLES
+
+    from geomark.io import read_scan
+    from geomark.solid.joints import crotch_height
+
+    scan = read_scan(SAMPLES / "subject_000.ply")
+    _, stages = estimate_markers(scan, rng=0, return_stages=True)
+    crotch = crotch_height(stages.parts, stages.prepared.points)
+    assert crotch is not None  # the sample's thighs are apart
+    fig = plot_stages(stages)
+    for ax in fig.axes[:2]:
+        drawn = [line.get_ydata()[0] for line in ax.lines if line.get_label() == "crotch (hips)"]
+        assert drawn == [pytest.approx(crotch)]
+        legs_meet = [line for line in ax.lines if line.get_label() == "legs meet"]
+        assert legs_meet[0].get_ydata()[0] == pytest.approx(stages.parts.crotch)
