@@ -36,8 +36,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 
 from ..markers import FLAG_CUES_DISAGREE, FLAG_INFERRED, MARKER_NAMES
-from ..preprocess import connected_pieces
-from ..preprocess import point_spacing as measure_spacing
+from ..preprocess import connected_pieces, point_spacing
 from .parts import MAX_LIMB_WIDTH, centre_line
 from .sections import circle_centre, group_quantile, sphere_fit
 
@@ -359,7 +358,9 @@ def crotch_height(parts, points):
     is none, or when it lies under :data:`CROTCH_LOWEST` (thighs that meet).
     """
     h = parts.stature
-    spacing = measure_spacing(points)
+    # the voxel-count spacing of the whole scan (the thresholds were fitted
+    # with it; find_parts' nearest-neighbour spacing is another measure)
+    spacing = point_spacing(points)
     # a sparse scan's slabs must hold whole rows of points
     step = max(CROTCH_SLAB * h, CROTCH_SLAB_SPACINGS * spacing)
     lows = np.arange(CROTCH_BAND[0] * h, CROTCH_BAND[1] * h, step / 2)
@@ -470,8 +471,6 @@ def arm_joints(parts, side, points):
         anchor = shoulder_centre(parts, side, points)
         return shoulder_marker(parts, side, points, anchor, None), None, None, {}
     cloud, line, along, shoulder, upper_arm_sin, radius = arm
-    # the marker without the elbow, for an arm that ends short of one
-    marker = shoulder_marker(parts, side, points, shoulder, upper_arm_sin)
     # the elbow is looked for no nearer the arm's end than a hand's length
     hand_along = along[-1] - HAND_LENGTH * h
     elbow, elbow_along, step = _at_distance(line, along, shoulder, UPPER_ARM * h, 0.0, hand_along)
@@ -480,8 +479,8 @@ def arm_joints(parts, side, points):
         elbow, elbow_along, step = _at_distance(
             line, along, shoulder, UPPER_ARM * h, 0.0, along[-1]
         )
-    if step is None:
-        return marker, None, None, {}  # the arm seen ends short of its elbow
+    if step is None:  # the arm seen ends short of its elbow
+        return shoulder_marker(parts, side, points, shoulder, upper_arm_sin), None, None, {}
     # an elbow placed across a gap in the arm seen (a sparse single view) was
     # not seen; nor was one at the arm's top, already an upper arm from the
     # shoulder (the upper arm lost in the trunk): it is the top of the forearm
