@@ -1176,3 +1176,44 @@ def test_robust_to_scan_conditions(case, plain_error):
     # the conditions cost little beyond the plain body's own error
     assert errors.mean() < 1.25 * plain_error.mean() + 5.0, dict(zip(MARKER_NAMES, errors.round(1)))
     assert np.all(errors < 100.0), dict(zip(MARKER_NAMES, errors.round(1)))
+
+
+def _leaning(points, h, midline, degrees):
+    """The points with everything above 0.58 of stature turned ``degrees``
+    (towards +x) about the pelvis' middle, blended to nothing at 0.50: a
+    trunk leaning sideways over its pelvis."""
+    from geomark.solid.joints import LEAN_PELVIS, _turned
+
+    pivot = np.array([midline, LEAN_PELVIS * h])
+    share = np.clip((points[:, 2] / h - 0.50) / 0.08, 0.0, 1.0)
+    out = points.copy()
+    for s in np.unique(share):
+        rows = share == s
+        out[rows] = _turned(points[rows], np.radians(degrees) * s, pivot)
+    return out, pivot
+
+
+@pytest.mark.parametrize("degrees", [4.0, -4.0])
+def test_a_leaning_trunks_shoulders_turn_with_it(sample_parts, degrees, monkeypatch):
+    from geomark.solid import joints
+
+    prepared, parts = sample_parts
+    h = prepared.stature
+    upright, _ = joints.joint_markers(parts, prepared.points)
+    angle, _ = joints.trunk_lean(parts)
+    assert abs(np.degrees(angle)) < 1.0  # the coached sample stands upright
+    leaning, pivot = _leaning(prepared.points, h, parts.midline, degrees)
+    leant_parts = find_parts(leaning, h)
+    angle, _ = joints.trunk_lean(leant_parts)
+    assert np.degrees(angle) == pytest.approx(degrees, abs=1.0)
+    shoulders = [MARKER_NAMES.index(n) for n in ("left_shoulder", "right_shoulder")]
+    expected = joints._turned(upright[shoulders], np.radians(degrees), pivot)
+    leant, _ = joints.joint_markers(leant_parts, leaning)
+    # read on the trunk turned back upright, the markers turn with the trunk
+    # in the frontal plane (their depth is the acromion's, a point of the scan)
+    frontal = [0, 2]
+    assert np.abs(leant[shoulders] - expected)[:, frontal].max() < 3.0
+    # read on the leaning trunk as it stands, they do not
+    monkeypatch.setattr(joints, "trunk_lean", lambda parts: (0.0, pivot))
+    as_it_stands, _ = joints.joint_markers(leant_parts, leaning)
+    assert np.abs(as_it_stands[shoulders] - expected)[:, frontal].max() > 5.0

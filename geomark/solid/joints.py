@@ -28,6 +28,8 @@ are fractions of stature or of the part's own size; they are fitted on the
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import itertools
 import typing
 
@@ -262,6 +264,15 @@ HEAD_FORWARD = 0.0024
 #: half moved back by pi r / 4, reads their radius across the view, which
 #: also loses a pixel.)
 SINGLE_VIEW_SHIFT = {"shoulder": (0.0034, 0.0, 0.0030), "wrist": (0.0039, 0.0033, 0.0)}
+#: A trunk leaning sideways is measured from the middle of the pelvis' band
+#: at LEAN_PELVIS of stature (about the hip joints' height) to the middle of
+#: the neck, and the shoulder markers are read on it turned upright about
+#: that point: the rules for the shoulder's breadth and top were made for
+#: an upright trunk, and on tune's scans their markers came out 1.9-2.3 mm
+#: too near the midline and 2.1-2.5 mm too high per degree of lean towards
+#: their side (after: -0.4 and -0.4 to -0.5; on tune's 105 four-head scans
+#: the angle follows the lean with a slope of 1.08 and a 1.3 degree sd).
+LEAN_PELVIS = 0.53
 
 
 def joint_markers(parts, points):
@@ -302,9 +313,18 @@ def joint_markers(parts, points):
             leg, knee_height(leg, h, parts.all_round), 0.0, KNEE_BACK + view, h
         )
     hip_z = hip_height(parts, points, np.mean([out["left_knee"][2], out["right_knee"][2]]))
+    # the shoulder markers of a leaning trunk are read on it turned upright
+    # (the arm chain's elbow and wrist stay in the scan's frame: their
+    # constants were fitted with its anchor, and turning them made tune worse)
+    angle, pivot = trunk_lean(parts)
+    upright, upright_points = _turned_upright(parts, points, angle, pivot)
     for side, name in ((1, "left"), (-1, "right")):
         out[f"{name}_hip"] = hip_centre(parts, side, hip_z)
         shoulder, elbow, wrist, arm_flags = arm_joints(parts, side, points)
+        if upright is not parts:
+            turned_elbow = None if elbow is None else _turned(elbow, -angle, pivot)
+            marker = upright_shoulder(upright, side, upright_points, turned_elbow)
+            shoulder = _turned(marker, angle, pivot)
         for joint, joint_flags in arm_flags.items():
             flags[f"{name}_{joint}"].extend(joint_flags)
         if elbow is None:
@@ -327,6 +347,50 @@ def joint_markers(parts, points):
         if not np.all(np.isfinite(point)):
             flags[name].append("not_found")
     return np.array([out[name] for name in MARKER_NAMES]), flags
+
+
+def trunk_lean(parts):
+    """The trunk's sideways lean: the angle (radians, from the vertical,
+    positive towards +x) of the line from the pelvis' middle at
+    LEAN_PELVIS of stature to the neck's middle just above parts.neck, and
+    that pelvis point (x, z) it turns about."""
+    h = parts.stature
+    pelvis_z = LEAN_PELVIS * h
+    band = parts.torso[np.abs(parts.torso[:, 2] - pelvis_z) < 0.015 * h]
+    neck = parts.head[parts.head[:, 2] < parts.neck + HEAD_AXIS_FROM * h]
+    if len(band) < 10 or len(neck) < 10:
+        return 0.0, np.array([parts.midline, pelvis_z])
+    pelvis_x = np.mean(np.quantile(band[:, 0], [0.02, 0.98]))
+    neck_x = np.mean(np.quantile(neck[:, 0], [0.02, 0.98]))
+    angle = float(np.arctan2(neck_x - pelvis_x, parts.neck - pelvis_z))
+    return angle, np.array([pelvis_x, pelvis_z])
+
+
+def _turned(p, angle, pivot):
+    """Points (..., 3) turned by ``angle`` (radians, +x over +z) in the
+    frontal plane about ``pivot`` (x, z)."""
+    p = np.array(p, dtype=np.float64)
+    c, s = np.cos(angle), np.sin(angle)
+    x, z = p[..., 0] - pivot[0], p[..., 2] - pivot[1]
+    p[..., 0] = pivot[0] + c * x + s * z
+    p[..., 2] = pivot[1] - s * x + c * z
+    return p
+
+
+def _turned_upright(parts, points, angle, pivot):
+    """The parts and points the arms' rules read: turned by -``angle`` about
+    ``pivot``, the midline through it (unchanged when there is no lean)."""
+    if angle == 0.0:
+        return parts, points
+    turn = functools.partial(_turned, angle=-angle, pivot=pivot)
+    upright = dataclasses.replace(
+        parts,
+        midline=float(pivot[0]),
+        arms={side: turn(arm) for side, arm in parts.arms.items()},
+        head=turn(parts.head),
+        torso=turn(parts.torso),
+    )
+    return upright, turn(points)
 
 
 def hip_height(parts, points, knees):
@@ -637,6 +701,16 @@ def shoulder_marker(parts, side, points, anchor, upper_arm_sin, *, elbow=None):
         lateral -= MARKER_LATERAL[2] * raised * h
     marker[0] = parts.midline + side * lateral
     return marker
+
+
+def upright_shoulder(upright, side, points, elbow):
+    """The shoulder marker of a leaning trunk, read on its ``upright`` parts
+    and ``points`` (:func:`trunk_lean`) with its ``elbow`` turned with them
+    (None where it was not found)."""
+    arm = arm_line(upright, side, points)
+    if arm is None:
+        return shoulder_marker(upright, side, points, shoulder_centre(upright, side, points), None)
+    return shoulder_marker(upright, side, points, arm.anchor, arm.upper_arm_sin, elbow=elbow)
 
 
 def _elbow_from_hand(line, along, elbow_along, hand_along, h):
