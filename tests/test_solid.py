@@ -1217,3 +1217,37 @@ def test_a_leaning_trunks_shoulders_turn_with_it(sample_parts, degrees, monkeypa
     monkeypatch.setattr(joints, "trunk_lean", lambda parts: (0.0, pivot))
     as_it_stands, _ = joints.joint_markers(leant_parts, leaning)
     assert np.abs(as_it_stands[shoulders] - expected)[:, frontal].max() > 5.0
+
+
+@pytest.mark.parametrize("degrees", [25.0, -25.0])
+def test_a_single_views_turned_head_is_placed_between_its_sphere_and_outline(degrees):
+    from geomark.solid.joints import head_centre
+    from geomark.solid.parts import Parts
+    from geomark.solid.sections import sphere_fit
+
+    h = 1700.0
+    rng = np.random.default_rng(7)
+    # a head longer than it is wide, turned about the vertical, seen from the
+    # front (the camera at -y): the sphere fitted to the face it shows moves
+    # the way the face turns, its outline does not
+    unit = rng.normal(size=(20000, 3))
+    unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+    axes = np.array([75.0, 95.0, 105.0])
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    surface, normals = (unit * axes) @ turn.T, (unit / axes) @ turn.T
+    seen = normals[:, 1] < -0.05 * np.linalg.norm(normals, axis=1)
+    head = surface[seen] + [0.0, 0.0, 1610.0]
+    neck = _tube((0.0, 0.0), (55.0, 55.0), 1450.0, 1540.0)
+    points = np.concatenate([neck[neck[:, 1] < 0.0], head[head[:, 2] > 1540.0]])
+
+    def marker(all_round):
+        return head_centre(Parts(h, 0.0, 0.45 * h, 1450.0, all_round, {}, {}, points, np.empty((0, 3))))
+
+    sphere_x = sphere_fit(points)[0][0]
+    assert abs(sphere_x) > 8.0  # the face's sphere is carried across by the turn
+    # a single view's marker lies halfway to the outline's middle (here the
+    # head's own middle, x = 0)
+    assert abs(marker(False)[0]) <= 0.5 * abs(sphere_x) + 1.0
+    # an all-round scan's sphere is the whole head's: it is not moved across
+    assert abs(marker(True)[0]) > abs(marker(False)[0]) + 4.0

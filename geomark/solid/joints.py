@@ -255,6 +255,16 @@ HEAD_AXIS_FROM = 0.02
 #: scans. A single view's sphere, fitted to the face alone, lies in front
 #: by an amount that differs between the populations: it gets none.
 HEAD_FORWARD = 0.0024
+#: A single view's head is placed across halfway between the sphere's
+#: centre and the middle of its outline (2nd to 98th percentile across)
+#: within HEAD_OUTLINE_BAND of stature of the sphere centre's height. On
+#: tune's 35 single views, as the head turns, the sphere fitted to the face
+#: moves across by +0.33 mm a degree of turn and the outline's middle by
+#: -0.33; their mean by 0.00, and its error across fell from 4.2 to 1.6 mm
+#: rms (the head's error 10.2 -> 9.3 mm; bands of 0.01 and 0.03 gave 1.7).
+#: On a four-head scan the sphere is fitted to the whole head and does not
+#: move with its turn (-0.09 mm a degree); there the mean made tune worse.
+HEAD_OUTLINE_BAND = 0.02
 #: A single view's shoulder and wrist markers are moved on by these (outwards,
 #: backwards, up; of stature): on tune's 35 single views (70 arms) they came
 #: out by these amounts too near the midline, low (shoulders) and in front
@@ -910,6 +920,13 @@ def head_centre(parts):
     fit = sphere_fit(head)
     h = parts.stature
     centre = mean if fit is None or np.linalg.norm(fit[0] - mean) > 0.1 * h else fit[0]
+    if not parts.all_round:
+        # a turned head carries the sphere fitted to its face one way and its
+        # outline the other: their mean across is the head's middle
+        band = head[np.abs(head[:, 2] - centre[2]) < HEAD_OUTLINE_BAND * h]
+        if len(band) >= 10:
+            centre = centre.copy()
+            centre[0] = (centre[0] + np.mean(np.quantile(band[:, 0], [0.02, 0.98]))) / 2
     neck = head[head[:, 2] < parts.neck + HEAD_AXIS_FROM * h]
     axis = centre - neck.mean(axis=0) if len(neck) >= 10 else np.array([0.0, 0.0, 1.0])
     tilt = np.arctan2(axis[0], axis[2])
