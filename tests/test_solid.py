@@ -1242,7 +1242,8 @@ def test_a_single_views_turned_head_is_placed_between_its_sphere_and_outline(deg
     points = np.concatenate([neck[neck[:, 1] < 0.0], head[head[:, 2] > 1540.0]])
 
     def marker(all_round):
-        return head_centre(Parts(h, 0.0, 0.45 * h, 1450.0, all_round, {}, {}, points, np.empty((0, 3))))
+        parts = Parts(h, 0.0, 0.45 * h, 1450.0, all_round, {}, {}, points, np.empty((0, 3)))
+        return head_centre(parts)
 
     sphere_x = sphere_fit(points)[0][0]
     assert abs(sphere_x) > 8.0  # the face's sphere is carried across by the turn
