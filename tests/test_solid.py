@@ -1252,3 +1252,22 @@ def test_a_single_views_turned_head_is_placed_between_its_sphere_and_outline(deg
     assert abs(marker(False)[0]) <= 0.5 * abs(sphere_x) + 1.0
     # an all-round scan's sphere is the whole head's: it is not moved across
     assert abs(marker(True)[0]) > abs(marker(False)[0]) + 4.0
+
+
+def test_a_spread_legs_ankle_is_carried_down_the_shanks_slope():
+    from geomark.solid.joints import ANKLE_HEIGHT, ANKLE_READ, _leg_joint
+
+    h = 1700.0
+    z = np.arange(0.02, 0.30, 0.004) * h
+    ankle_z = ANKLE_HEIGHT * h
+    for slope in (0.0, 0.12, -0.12):  # the shank leaning out or in, 7 degrees
+        # sections (z, x, y, radius) of a straight shank through x = 100 at the ankle
+        x = 100.0 + slope * (z - ankle_z)
+        leg = np.column_stack([z, x, np.full_like(z, 20.0), np.full_like(z, 40.0)])
+        joint = _leg_joint(leg, ankle_z, ANKLE_READ * h, 0.0, h)
+        # read ANKLE_READ higher up (7 mm across at this slope), placed where
+        # the shank's axis meets the ankle's height
+        np.testing.assert_allclose(joint, [100.0, 20.0, ankle_z], atol=0.5)
+        # a knee is read at its own height: nothing to carry
+        knee = _leg_joint(leg, 0.29 * h, 0.0, 0.0, h)
+        assert knee[0] == pytest.approx(np.median(x[np.abs(z - 0.29 * h) <= 0.02 * h]))

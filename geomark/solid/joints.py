@@ -63,6 +63,15 @@ KNEE_BEND_WEIGHT = 0.675
 SINGLE_VIEW_KNEE = (0.59, 0.0057)
 #: The leg's centre at the ankle is read on the shank this far above it (of stature).
 ANKLE_READ = 0.035
+#: ... and carried down to the ankle's height along the shank's slope across
+#: (x against height of its section centres from there up to SHANK_TOP of
+#: stature, below the calf): legs spread with the feet apart lean inwards
+#: at the top, so a section read higher up lies medial of the ankle (on tune
+#: the ankles came out too near the midline by 0.30 mm per cm the feet
+#: stood apart, report 0.30 too; the ankles' error 7.3 / 7.2 -> 6.7 / 6.7
+#: mm; up to 0.2 H the same, 0.25 H 7.0; the slope in depth made the
+#: single views' ankles worse, the shin's front is not the axis).
+SHANK_TOP = 0.15
 #: The joint centres lie behind (+) the centre of the leg's section at their
 #: height by these fractions of its radius (the epicondyles and malleoli are
 #: not centred on the calf and the kneecap).
@@ -956,6 +965,11 @@ def _leg_joint(leg, z, above, back, h):
     if not near.any():
         near = gap == gap.min()
     x, y, radius = np.median(leg[near, 1:4], axis=0)
+    # read higher up, the section of a leg spread sideways lies off the
+    # joint: carried down the shank's slope across
+    shank = (leg[:, 0] >= z + above - 0.02 * h) & (leg[:, 0] <= SHANK_TOP * h)
+    if above > 0 and shank.sum() >= 5:
+        x -= np.polyfit(leg[shank, 0], leg[shank, 1], 1)[0] * above
     return np.array([x, y + back * radius, z])
 
 
