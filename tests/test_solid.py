@@ -1051,25 +1051,28 @@ def test_a_piece_of_the_thigh_beyond_the_hand_does_not_move_the_wrist(sample_par
         assert after_flags[name] == flags[name]
 
 
-def test_hips_follow_a_pelvis_moved_sideways_under_the_trunk(sample_parts):
+def test_hips_follow_the_thighs_not_the_trunks_midline(sample_parts):
     from geomark.solid.joints import hip_centre
 
     prepared, parts = sample_parts
     h = prepared.stature
     z = 0.5 * h
-    # a sideways lean moves the pelvis 30 mm over the trunk's midline
+    # the pelvis and legs moved 30 mm sideways under the trunk, whose midline
+    # is read higher up (a lean above the pelvis): the hips go with them
     torso = parts.torso.copy()
     torso[torso[:, 2] < 0.6 * h, 0] += 30.0
-    leaned = dataclasses.replace(parts, torso=torso)
-    for side in (1, -1):
-        moved = hip_centre(leaned, side, z)[0] - hip_centre(parts, side, z)[0]
-        assert moved == pytest.approx(30.0, abs=3.0)  # not 0.42 x 30 from the midline
-    # a single view's hip band keeps the trunk's midline (its sides carry the hands)
-    front = dataclasses.replace(parts, all_round=False)
-    moved = (
-        hip_centre(dataclasses.replace(front, torso=torso), 1, z)[0] - hip_centre(front, 1, z)[0]
-    )
-    assert moved == pytest.approx(0.42 * 30.0, abs=3.0)
+    legs = {side: leg + [0.0, 30.0, 0.0, 0.0] for side, leg in parts.legs.items()}
+    moved_under = dataclasses.replace(parts, torso=torso, legs=legs)
+    # the trunk's midline moved 30 mm, the pelvis and legs where they were
+    midline_moved = dataclasses.replace(parts, midline=parts.midline + 30.0)
+    for all_round in (True, False):  # a single view's hip band carries the hands too
+        view = dataclasses.replace(parts, all_round=all_round)
+        for side in (1, -1):
+            at = hip_centre(view, side, z)[0]
+            under = hip_centre(dataclasses.replace(moved_under, all_round=all_round), side, z)[0]
+            assert under - at == pytest.approx(30.0, abs=3.0)  # not 0.42 x 30
+            above = hip_centre(dataclasses.replace(midline_moved, all_round=all_round), side, z)
+            assert above[0] == pytest.approx(at, abs=0.5)
 
 
 def test_stray_returns_above_an_arm_do_not_start_its_centre_line(sample_parts):

@@ -130,6 +130,16 @@ CROTCH_LOWEST = 0.45
 CROTCH_TO_HIP = 0.0395
 CROTCH_WEIGHT = 0.6
 HIP_WIDTH = 0.42
+#: The hips are placed from the pelvis' middle across (:func:`pelvis_middle`):
+#: halfway between the thighs, each at the median centre of its sections
+#: within THIGH_TOP of stature below the crotch. Before, an all-round scan
+#: took the middle of the pelvis band's width, and a single view, whose band
+#: still holds the hands at its sides, the trunk's midline, which a lean of
+#: the trunk carries off the pelvis (tune's single-view hips came out
+#: 2.6 mm too far towards the side leant to per degree, report's 2.3).
+#: Tune: hips 14.0 / 14.6 -> 13.9 / 14.0 mm (0.03 and 0.08 H the same
+#: within 0.01 mm).
+THIGH_TOP = 0.05
 #: The pelvis' depth is read within this share of its half width of the midline.
 PELVIS_CENTRAL = 0.6
 HIP_DEPTH = 0.31
@@ -503,6 +513,16 @@ def buttock_height(parts, points, step=0.002, smooth=0.006):
     return float(levels[top] + step * h / 2)
 
 
+def pelvis_middle(parts):
+    """The pelvis' middle across (x, mm): halfway between the thighs, each
+    at the median centre of its sections within :data:`THIGH_TOP` of
+    stature below its top (the crotch). Neither a lean of the trunk above
+    nor hands at the pelvis' sides move it."""
+    h = parts.stature
+    thighs = [leg[leg[:, 0] >= leg[-1, 0] - THIGH_TOP * h] for leg in parts.legs.values()]
+    return float(np.mean([np.median(thigh[:, 1]) for thigh in thighs]))
+
+
 def hip_centre(parts, side, z):
     """A hip joint centre at height ``z`` from the pelvis' width and depth there."""
     h = parts.stature
@@ -511,11 +531,7 @@ def hip_centre(parts, side, z):
     if len(band) >= 10:
         right, left = np.quantile(band[:, 0], [0.02, 0.98])
         width = left - right
-        if parts.all_round:
-            # the pelvis' own middle: a sideways lean moves it over the
-            # trunk's midline (a single view's hip band still carries the
-            # hands at its sides, so its extent is not the pelvis')
-            middle = (left + right) / 2
+        middle = pelvis_middle(parts)
         mine = band[side * (band[:, 0] - middle) >= 0]
         outer = np.quantile(side * (mine[:, 0] - middle), 0.98) if len(mine) else 0.0
         # the belly's front and the buttocks lie in the pelvis' middle; its
