@@ -141,8 +141,10 @@ def plot_solid_stages(stages, *, truth=None, path=None):
     Four panels in the prepared scan's frame (mm, the subject's left on the
     right of the front views): the parts found in horizontal sections, from
     the front and from the side (legs as their section centres up to where
-    they meet, each arm's points and centre line, trunk and head, and the
-    crotch the hips' height reads, where the gap between the thighs closes),
+    they meet, each arm's points and centre line, trunk and head, the
+    crotch the hips' height reads, where the gap between the thighs closes,
+    and, from the front, the trunk's axis from the pelvis to the neck whose
+    lean the shoulders are read upright from),
     then the markers from the front and from the side, with ``truth`` when
     given.
 
@@ -160,11 +162,12 @@ def plot_solid_stages(stages, *, truth=None, path=None):
     """
     from matplotlib.figure import Figure
 
-    from .solid.joints import arm_line, crotch_height
+    from .solid.joints import arm_line, crotch_height, trunk_lean
 
     parts = stages.parts
     # where the gap between the thighs closes: the hips' height reads it
     crotch = crotch_height(parts, stages.prepared.points)
+    lean, pelvis = trunk_lean(parts)
     fig = Figure(figsize=(13.0, 7.0), layout="constrained")
     axes = fig.subplots(1, 4, sharey=True)
     views = ((0, "front: x (+ subject's left)"), (1, "side: y (+ back)")) * 2
@@ -199,6 +202,10 @@ def plot_solid_stages(stages, *, truth=None, path=None):
         if crotch is not None:
             ax.axhline(crotch, c="tab:red", lw=0.8, ls="--", label="crotch (hips)")
         ax.axhline(parts.neck, c="tab:purple", lw=0.8, ls=":", label="neck")
+        if axis == 0:
+            neck_x = pelvis[0] + np.tan(lean) * (parts.neck - pelvis[1])
+            ax.plot([pelvis[0], neck_x], [pelvis[1], parts.neck], "-.", c="tab:brown", lw=1,
+                    label=f"trunk axis (lean {np.degrees(lean):+.1f}°)")  # fmt: skip
         ax.legend(loc="upper left", fontsize="x-small", framealpha=0.8)
     axes[0].set_ylabel("height, mm")
     fig.suptitle(_summary(stages, truth))

@@ -107,3 +107,23 @@ def test_the_3d_stages_show_the_crotch_the_hips_read():
         assert drawn == [pytest.approx(crotch)]
         legs_meet = [line for line in ax.lines if line.get_label() == "legs meet"]
         assert legs_meet[0].get_ydata()[0] == pytest.approx(stages.parts.crotch)
+
+
+def test_the_3d_stages_show_the_trunks_axis_the_shoulders_are_read_upright_from():
+    from generic import SAMPLES
+
+    from geomark.io import read_scan
+    from geomark.solid.joints import trunk_lean
+
+    scan = read_scan(SAMPLES / "subject_000.ply")
+    _, stages = estimate_markers(scan, rng=0, return_stages=True)
+    lean, pelvis = trunk_lean(stages.parts)
+    fig = plot_stages(stages)
+    front, side = fig.axes[:2]
+    axis = [line for line in front.lines if line.get_label().startswith("trunk axis")]
+    assert len(axis) == 1 and f"{np.degrees(lean):+.1f}" in axis[0].get_label()
+    x, z = axis[0].get_xdata(), axis[0].get_ydata()
+    # from the pelvis' middle up to the neck, at the lean's angle
+    np.testing.assert_allclose([x[0], z[0], z[1]], [pelvis[0], pelvis[1], stages.parts.neck])
+    assert np.arctan2(x[1] - x[0], z[1] - z[0]) == pytest.approx(lean)
+    assert not [line for line in side.lines if line.get_label().startswith("trunk axis")]
