@@ -4,20 +4,23 @@ Every marker is placed from the geometry of its own part, in mm in the
 CAESAR frame of the prepared scan:
 
 * **ankles, knees**: the leg's section centres (circle fits, right for a
-  single view too), at the height of the joint;
+  single view too), at the height of the joint (the ankle's carried down
+  the shank's slope from where it is read);
 * **hips**: the hip joint centre from the pelvis - its width and depth at
-  the joint's height - as the published pelvic regressions place it, at a
-  height read from the buttock (or the knees) and the crotch, where the gap
-  between the thighs closes;
+  the joint's height, about its middle between the thighs - as the
+  published pelvic regressions place it, at a height read from the buttock
+  (or the knees) and the crotch, where the gap between the thighs closes;
 * **shoulders**: the acromion - the highest point of the shoulder over the
   arm's axis - moved down by 17 % of its distance to the elbow, the
-  constant-offset definition (Rab et al. 2002) the truth markers use;
+  constant-offset definition (Rab et al. 2002) the truth markers use; a
+  trunk leaning sideways is turned upright about the pelvis to read them;
 * **elbows, wrists**: along the arm's centre line, which follows a bent
   arm round its bend, back from the hand's end by the hand's length and
   on between shoulder and wrist;
 * **head**: the centre of the sphere through the head's points, which a
-  single view finds as well as an all-round scan, offset to the ears along
-  the head's own axis.
+  single view finds as well as an all-round scan (there halfway across to
+  the middle of the head's outline, which a turn moves the other way),
+  offset to the ears along the head's own axis.
 
 The proportions (heights of the knees and ankles, the hand's length, where
 the elbow falls between shoulder and wrist, the hip's place in the pelvis)
@@ -381,8 +384,9 @@ def joint_markers(parts, points):
 def trunk_lean(parts):
     """The trunk's sideways lean: the angle (radians, from the vertical,
     positive towards +x) of the line from the pelvis' middle at
-    LEAN_PELVIS of stature to the neck's middle just above parts.neck, and
-    that pelvis point (x, z) it turns about."""
+    :data:`LEAN_PELVIS` of stature to the neck's middle just above
+    ``parts.neck``, and that pelvis point (x, z) it turns about; 0 where
+    either has fewer than 10 points."""
     h = parts.stature
     pelvis_z = LEAN_PELVIS * h
     band = parts.torso[np.abs(parts.torso[:, 2] - pelvis_z) < 0.015 * h]
@@ -407,8 +411,9 @@ def _turned(p, angle, pivot):
 
 
 def _turned_upright(parts, points, angle, pivot):
-    """The parts and points the arms' rules read: turned by -``angle`` about
-    ``pivot``, the midline through it (unchanged when there is no lean)."""
+    """The parts and points the shoulder markers are read on: turned by
+    -``angle`` about ``pivot``, the midline through it (the same objects
+    when there is no lean)."""
     if angle == 0.0:
         return parts, points
     turn = functools.partial(_turned, angle=-angle, pivot=pivot)
