@@ -347,7 +347,10 @@ def joint_markers(parts, points):
     hip_z = hip_height(parts, points, np.mean([out["left_knee"][2], out["right_knee"][2]]))
     # the shoulder markers of a leaning trunk are read on it turned upright
     # (the arm chain's elbow and wrist stay in the scan's frame: their
-    # constants were fitted with its anchor, and turning them made tune worse)
+    # constants were fitted with its anchor, and turning them made tune worse).
+    # The upright arm's centre line is traced again, about 7 ms an arm; the
+    # line turned with the trunk would start from another top point and
+    # move the markers, so it is not reused
     angle, pivot = trunk_lean(parts)
     upright, upright_points = _turned_upright(parts, points, angle, pivot)
     for side, name in ((1, "left"), (-1, "right")):
@@ -390,13 +393,25 @@ def trunk_lean(parts):
     h = parts.stature
     pelvis_z = LEAN_PELVIS * h
     band = parts.torso[np.abs(parts.torso[:, 2] - pelvis_z) < 0.015 * h]
-    neck = parts.head[parts.head[:, 2] < parts.neck + HEAD_AXIS_FROM * h]
+    neck = _neck_section(parts)
     if len(band) < 10 or len(neck) < 10:
         return 0.0, np.array([parts.midline, pelvis_z])
-    pelvis_x = np.mean(np.quantile(band[:, 0], [0.02, 0.98]))
-    neck_x = np.mean(np.quantile(neck[:, 0], [0.02, 0.98]))
+    pelvis_x, neck_x = _middle_across(band), _middle_across(neck)
     angle = float(np.arctan2(neck_x - pelvis_x, parts.neck - pelvis_z))
     return angle, np.array([pelvis_x, pelvis_z])
+
+
+def _neck_section(parts):
+    """The head's points within :data:`HEAD_AXIS_FROM` of stature above the
+    neck: the neck's section, which the head's axis and the trunk's lean
+    start from."""
+    return parts.head[parts.head[:, 2] < parts.neck + HEAD_AXIS_FROM * parts.stature]
+
+
+def _middle_across(points):
+    """The middle of points across (x): halfway between their 2nd and 98th
+    percentiles, which a stray point at one side does not move."""
+    return float(np.mean(np.quantile(points[:, 0], [0.02, 0.98])))
 
 
 def _turned(p, angle, pivot):
@@ -532,7 +547,6 @@ def hip_centre(parts, side, z):
     """A hip joint centre at height ``z`` from the pelvis' width and depth there."""
     h = parts.stature
     band = parts.torso[np.abs(parts.torso[:, 2] - z) < 0.015 * h]
-    middle = parts.midline
     if len(band) >= 10:
         right, left = np.quantile(band[:, 0], [0.02, 0.98])
         width = left - right
@@ -546,8 +560,9 @@ def hip_centre(parts, side, z):
     else:
         # the joint's height falls below the crotch (a low pelvis, or thighs
         # that meet high): there the pelvis is the two thighs' sections
+        middle = parts.midline
         tops = {s: leg[np.argmin(np.abs(leg[:, 0] - z))] for s, leg in parts.legs.items()}
-        outer = side * (tops[side][1] - parts.midline) + tops[side][3]
+        outer = side * (tops[side][1] - middle) + tops[side][3]
         tops = tops.values()
         front = min(t[2] - t[3] for t in tops)
         back = max(t[2] + t[3] for t in tops)
@@ -956,8 +971,8 @@ def head_centre(parts):
         band = head[np.abs(head[:, 2] - centre[2]) < HEAD_OUTLINE_BAND * h]
         if len(band) >= 10:
             centre = centre.copy()
-            centre[0] = (centre[0] + np.mean(np.quantile(band[:, 0], [0.02, 0.98]))) / 2
-    neck = head[head[:, 2] < parts.neck + HEAD_AXIS_FROM * h]
+            centre[0] = (centre[0] + _middle_across(band)) / 2
+    neck = _neck_section(parts)
     axis = centre - neck.mean(axis=0) if len(neck) >= 10 else np.array([0.0, 0.0, 1.0])
     tilt = np.arctan2(axis[0], axis[2])
     forward = HEAD_FORWARD if parts.all_round else 0.0
