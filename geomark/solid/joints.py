@@ -348,9 +348,9 @@ def joint_markers(parts, points):
     # the shoulder markers of a leaning trunk are read on it turned upright
     # (the arm chain's elbow and wrist stay in the scan's frame: their
     # constants were fitted with its anchor, and turning them made tune worse).
-    # The upright arm's centre line is traced again, about 7 ms an arm; the
-    # line turned with the trunk would start from another top point and
-    # move the markers, so it is not reused
+    # The upright arm's centre line is traced again, about 7 ms an arm.
+    # Turning the line already traced would save that, but the line starts
+    # at the arm's highest point, which the turn moves: not tried
     angle, pivot = trunk_lean(parts)
     upright, upright_points = _turned_upright(parts, points, angle, pivot)
     for side, name in ((1, "left"), (-1, "right")):
