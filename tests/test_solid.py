@@ -1051,6 +1051,79 @@ def test_a_piece_of_the_thigh_beyond_the_hand_does_not_move_the_wrist(sample_par
         assert after_flags[name] == flags[name]
 
 
+def test_runs_of_the_arms_line_on_the_trunks_surface_are_dropped():
+    from geomark.solid.joints import TRUNK_RUN, UPPER_ARM, _off_the_trunk
+
+    h, rng = 1700.0, np.random.default_rng(11)
+    # the trunk's side: a wall at x = 0; the arm hangs against it (x 35, r 35)
+    wy, wz = np.meshgrid(np.arange(-150.0, 150.0, 5.0), np.arange(300.0, 1400.0, 5.0))
+    trunk = np.column_stack([np.zeros(wy.size), wy.ravel(), wz.ravel()])
+    arm = _tube_along([35.0, 0.0, 1400.0], [35.0, 0.0, 600.0], 35.0, 20000, rng)
+    # a slab of the wall taken with the arm, from behind the arm back to y = 150
+    strip = trunk[(trunk[:, 2] >= 700.0) & (trunk[:, 2] < 710.0) & (trunk[:, 1] > 60.0)]
+    down = np.column_stack([np.full(40, 35.0), np.zeros(40), np.linspace(1400.0, 615.0, 40)])
+    # the line runs down the arm, out along the strip and back (a jump) to the arm
+    out = np.column_stack([np.full(5, 2.0), np.linspace(80.0, 140.0, 5), np.full(5, 705.0)])
+    k = int(np.searchsorted(-down[:, 2], -705.0))
+    line = np.concatenate([down[:k], out, down[k:]])
+    along = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))]
+    cloud = np.concatenate([arm, strip])
+    kept_cloud, kept_line, kept_along = _off_the_trunk(cloud, line, along, trunk, h)
+    # the strip's five line points go, and its points with them; the arm,
+    # touching the wall along its whole length, keeps every one of its own
+    np.testing.assert_array_equal(kept_line, down)
+    assert len(kept_cloud) == len(arm)
+    np.testing.assert_array_equal(kept_cloud, arm)
+    # the path lengths beyond step straight across where the strip was
+    chord = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(down, axis=0), axis=1))]
+    np.testing.assert_allclose(kept_along, chord, atol=1e-9)
+    # shorter runs stay (a forearm pressed against the wall for a step or
+    # two), and so does a run within an upper arm of the line's start
+    short = np.concatenate([down[:k], out[: TRUNK_RUN - 1], down[k:]])
+    short_along = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(short, axis=0), axis=1))]
+    assert len(_off_the_trunk(cloud, short, short_along, trunk, h)[1]) == len(short)
+    early = along - along[k] + 0.5 * UPPER_ARM * h
+    assert len(_off_the_trunk(cloud, line, early, trunk, h)[1]) == len(line)
+
+
+def test_a_strip_of_the_hip_taken_with_the_forearm_does_not_move_the_wrist(sample_parts):
+    from geomark.solid.joints import arm_centre_line, arm_line
+
+    prepared, parts = sample_parts
+    h = prepared.stature
+    _, line, _ = arm_centre_line(parts.arms[1], h)
+    # the forearm lies against a hip (a wall of the trunk just behind it) and
+    # is not seen for 120 mm of its length there; the slabs give the arm a
+    # strip of that wall, one slab high, where it was last seen
+    wrist = joint_markers(parts, prepared.points)[0][MARKER_NAMES.index("left_wrist")]
+    at = line[np.argmin(np.abs(line[:, 2] - (wrist[2] + 0.06 * h)))]
+    arm = parts.arms[1]
+    hidden = (arm[:, 2] < at[2]) & (arm[:, 2] > at[2] - 120.0)
+    wy, wz = np.meshgrid(np.arange(at[1] + 30.0, at[1] + 200.0, 4.0), np.arange(-80.0, 80.0, 4.0))
+    wall = np.column_stack([np.full(wy.size, at[0]), wy.ravel(), at[2] + wz.ravel()])
+    strip = (wall[:, 2] >= at[2]) & (wall[:, 2] < at[2] + 10.0)
+    unseen = dataclasses.replace(
+        parts, arms={1: arm[~hidden], -1: parts.arms[-1]},
+        torso=np.concatenate([parts.torso, wall[~strip]]),
+    )  # fmt: skip
+    with_strip = dataclasses.replace(
+        unseen, arms={1: np.concatenate([arm[~hidden], wall[strip]]), -1: parts.arms[-1]}
+    )
+    # the line does run out along the strip ...
+    _, reaching = arm_centre_line(with_strip.arms[1], h)[:2]
+    assert (cKDTree(wall[strip]).query(reaching)[0] < 5.0).sum() >= 4
+    # ... and the line the joints read does not (without the step the wrist
+    # went to the strip's end, 110 mm off)
+    read = arm_line(with_strip, 1, prepared.points).line
+    assert cKDTree(wall[strip]).query(read)[0].min() > 20.0
+    before, flags = joint_markers(unseen, prepared.points)
+    after, after_flags = joint_markers(with_strip, prepared.points)
+    for name, within in (("left_elbow", 3.0), ("left_wrist", 20.0)):
+        j = MARKER_NAMES.index(name)
+        assert np.linalg.norm(after[j] - before[j]) < within
+        assert after_flags[name] == flags[name]
+
+
 def test_hips_follow_the_thighs_not_the_trunks_midline(sample_parts):
     from geomark.solid.joints import hip_centre
 

@@ -15,8 +15,9 @@ CAESAR frame of the prepared scan:
   constant-offset definition (Rab et al. 2002) the truth markers use; a
   trunk leaning sideways is turned upright about the pelvis to read them;
 * **elbows, wrists**: along the arm's centre line, which follows a bent
-  arm round its bend, back from the hand's end by the hand's length and
-  on between shoulder and wrist;
+  arm round its bend (and not the strips of the hip's surface that the
+  slabs give the arm beside a hanging forearm), back from the hand's end
+  by the hand's length and on between shoulder and wrist;
 * **head**: the centre of the sphere through the head's points, which a
   single view finds as well as an all-round scan (there halfway across to
   the middle of the head's outline, which a turn moves the other way),
@@ -210,6 +211,16 @@ FOREARM_END = 0.02
 #: would start its centre line.
 STRAY_CELL = 25.0
 STRAY_SHARE = 0.01
+#: A centre-line point beyond an upper arm's length along the line whose
+#: points lie, ON_TRUNK of them, within TRUNK_TOUCH (of stature; 1.25 of
+#: the parts' slabs, so the trunk's points in the slabs above and below
+#: count) of the trunk's points is on the trunk's surface; TRUNK_RUN or more
+#: such points in a row are a strip of the hip or the buttock taken with
+#: the arm beside a hanging hand, not the arm itself, which touches the
+#: trunk on one side only. The arm's points and line lose them.
+TRUNK_TOUCH = 0.0075
+ON_TRUNK = 0.9
+TRUNK_RUN = 3
 #: The shoulder joint centre lies SHOULDER_LATERAL[0] * stature +
 #: SHOULDER_LATERAL[1] * (the shoulders' half breadth in SHOULDER_BAND, of
 #: stature) from the midline, and SHOULDER_DROP * stature under the top of
@@ -684,6 +695,7 @@ def arm_line(parts, side, points):
         back = np.array([0.0, np.pi / 4 * radius, 0.0])
         line, shoulder = line + back, shoulder + back
     cloud, line, along = _ending_at_the_hand(cloud, line, along, shoulder, h)
+    cloud, line, along = _off_the_trunk(cloud, line, along, parts.torso, h)
     return ArmLine(cloud, line, along, shoulder, upper_arm_sin, radius)
 
 
@@ -714,6 +726,35 @@ def _ending_at_the_hand(cloud, line, along, shoulder, h):
     keep = jumps[0] + 1
     nearest, _ = _by_line_point(cloud, line)
     return cloud[nearest < keep], line[:keep], along[:keep]
+
+
+def _off_the_trunk(cloud, line, along, torso, h):
+    """The arm's points and centre line without the runs of line points on
+    the trunk's surface (:data:`TRUNK_RUN`, :data:`ON_TRUNK`): pieces of the
+    hip or the buttock that the slabs gave the arm where a forearm or hand
+    lies against them. The line then steps straight across each run, and
+    the path lengths beyond it shorten by what the run added."""
+    touch = TRUNK_TOUCH * h
+    low, high = cloud.min(axis=0) - touch, cloud.max(axis=0) + touch
+    near = torso[np.all((torso >= low) & (torso <= high), axis=1)]
+    if len(line) < TRUNK_RUN + 1 or not len(near):
+        return cloud, line, along
+    distance, _ = cKDTree(near).query(cloud, distance_upper_bound=touch)
+    nearest, groups = _by_line_point(cloud, line)
+    on = np.array([len(g) > 0 and np.mean(distance[g] < touch) >= ON_TRUNK for g in groups])
+    on &= along >= UPPER_ARM * h  # the arm's top lies against the shoulder
+    keep = np.ones(len(line), dtype=bool)
+    for run in np.split(np.arange(len(line)), np.flatnonzero(np.diff(on)) + 1):
+        if on[run[0]] and len(run) >= TRUNK_RUN:
+            keep[run] = False
+    if keep.all():
+        return cloud, line, along
+    kept = np.flatnonzero(keep)
+    # each kept point's path length less what the runs before it added
+    chord = np.linalg.norm(np.diff(line[kept], axis=0), axis=1)
+    added = np.diff(along[kept]) - chord
+    along = along[kept] - np.r_[0.0, np.cumsum(np.where(np.diff(kept) > 1, added, 0.0))]
+    return cloud[keep[nearest]], line[kept], along
 
 
 def _sorted_flags(flags):
