@@ -47,15 +47,18 @@ from geomark.units import mm_per_unit  # noqa: E402
 
 #: The factors k of the 68 % radius the coverage is read at.
 FACTORS = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
-#: What is compared: (label, fitted in shares of stature, evidence terms used).
+#: What is compared: (label, fitted in shares of stature, evidence terms
+#: used, widened by the chains' atypicality).
 CONFIGS = (
-    ("mm, no evidence", False, ()),
-    ("stature", True, ()),
-    ("stature + flags", True, ("flags",)),
-    ("stature + view", True, ("view",)),
-    ("stature + enclosure", True, ("enclosure",)),
-    ("stature + flags + enclosure", True, ("flags", "enclosure")),
-    ("stature + flags + view + enclosure", True, uncertainty.TERMS),
+    ("mm, no evidence", False, (), False),
+    ("stature", True, (), False),
+    ("stature + flags", True, ("flags",), False),
+    ("stature + view", True, ("view",), False),
+    ("stature + enclosure", True, ("enclosure",), False),
+    ("stature + flags + enclosure", True, ("flags", "enclosure"), False),
+    ("stature + flags + view + enclosure", True, uncertainty.TERMS, False),
+    ("stature + atypicality", True, (), True),
+    ("stature + flags + view + enclosure + atypicality", True, uncertainty.TERMS, True),
 )
 #: The configuration the shipped table is used with.
 FINAL = CONFIGS[-1][0]
@@ -84,16 +87,17 @@ def main(argv=None):
     )
     source = f"{args.tune} ({', '.join(tune_variants)})"
     tables = {
-        by_stature: uncertainty.fit_table(
+        (by_stature, widen): uncertainty.fit_table(
             {m: [row[:3] for row in rows] for m, rows in tune.items()},
             by_stature=by_stature,
+            widen=widen,
             source=source,
         )
-        for by_stature in (False, True)
+        for _, by_stature, _, widen in CONFIGS
     }
     if args.out_table:
         # a rerun with fewer methods keeps the others' calibration
-        table = tables[True]
+        table = tables[True, True]
         if Path(args.out_table).exists():
             old = uncertainty.load_table(args.out_table)
             # an entry written before entries named their terms was fitted
@@ -193,7 +197,7 @@ def report_text(tables, tune, report, args):
     """Markdown of the coverage on report, and the keywords of :func:`plot_calibration`."""
     from scipy.stats import chi2
 
-    levels = np.array(tables[True]["levels"])
+    levels = np.array(tables[True, True]["levels"])
     at68 = list(levels).index(uncertainty.LEVEL)
     factors = np.array(FACTORS)
     gaussian = chi2.cdf(factors**2 * chi2.ppf(uncertainty.LEVEL, 3), 3)
@@ -249,16 +253,16 @@ def report_text(tables, tune, report, args):
         if not tune[method] or not report[method]:
             lines.append(f"\n{method}: no estimate in one of the populations; left out.")
             continue
-        for label, by_stature, terms in CONFIGS:
-            radii = cross_validated(method, tune[method], by_stature, terms)
+        for label, by_stature, terms, widen in CONFIGS:
+            radii = cross_validated(method, tune[method], by_stature, terms, widen)
             tune_cv.append(_summary_row(method, label, tune[method], radii, levels))
         rows = report[method]
         errors = np.array([marker_errors(est, truth) for est, truth, _, _ in rows])
-        for label, by_stature, terms in CONFIGS:
-            radii = radii_array(rows, tables[by_stature], terms)
+        for label, by_stature, terms, widen in CONFIGS:
+            radii = radii_array(rows, tables[by_stature, widen], terms)
             summary.append(_summary_row(method, label, rows, radii, levels))
             observed = [uncertainty.coverage(errors, radii[:, j]) for j in range(len(levels))]
-            if label in (CONFIGS[1][0], FINAL):
+            if label in (CONFIGS[1][0], CONFIGS[6][0], FINAL):
                 curves["observed"][f"{method}: {label}"] = observed
                 curves["by_group"][f"{method}: {label}"] = {
                     group: uncertainty.coverage(errors[mask], radii[:, at68][mask])
@@ -297,14 +301,16 @@ def radii_array(rows, table, terms):
     )
 
 
-def cross_validated(method, rows, by_stature, terms):
+def cross_validated(method, rows, by_stature, terms, widen):
     """:func:`radii_array` of ``rows``, each subject's from a table fitted on the others."""
     subjects = np.array([meta["subject"] for *_, meta in rows])
     out = None
     for subject in np.unique(subjects):
         held = subjects == subject
         table = uncertainty.fit_table(
-            {method: [row[:3] for row, h in zip(rows, held) if not h]}, by_stature=by_stature
+            {method: [row[:3] for row, h in zip(rows, held) if not h]},
+            by_stature=by_stature,
+            widen=widen,
         )
         radii = radii_array([row for row, h in zip(rows, held) if h], table, terms)
         if out is None:

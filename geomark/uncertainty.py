@@ -29,7 +29,19 @@ markers that the evidence of one estimate splits them into:
 A marker's radius is that of the most specific group its evidence names
 that had at least ``min_count`` tuning markers (a term is dropped, the last
 first, until one had), so it is never a guess from a handful of markers; a
-method the table does not know gets no radius at all. Each method's entry
+method the table does not know gets no radius at all.
+
+Within its group a radius grows with how unusual the estimate's pose is
+where the marker lies (:func:`atypicality`): the Mahalanobis distance ``d``
+of its chain - the arm's shoulder-elbow and elbow-wrist vectors, the
+leg's hip-knee and knee-ankle, the head against the shoulders - from the
+tuning estimates' chains. The table holds, per joint, the slope ``b`` of
+a line through the tuning errors against ``d`` over its value at
+``d = 0`` (:func:`_fit_widening`): the group's quantiles are those of the
+errors divided by ``1 + b d``, and a radius is multiplied by it (a
+normalised split-conformal radius: still
+calibrated on the tuning population, and wider on a pose it saw little
+of - an arm raised higher or bent further than most). Each method's entry
 names the terms it was fitted with, so an entry fitted before a term was
 added keeps its groups. Left and right
 markers share their joint's group (the errors are pooled over both sides).
@@ -53,6 +65,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import theilslopes
 
 from ._validation import check_points
 from .errors import InputError
@@ -79,6 +92,11 @@ ENCLOSED_SECTORS = 14
 #: Horizontal reach and half-height of the section, shares of stature.
 ENCLOSURE_REACH = 0.08
 ENCLOSURE_BAND = 0.01
+#: The chains whose pose widens their markers' radii (:func:`atypicality`):
+#: per chain, its joints, whose markers it widens.
+CHAINS = {"arm": ("shoulder", "elbow", "wrist"), "leg": ("hip", "knee", "ankle"), "head": ("head",)}
+#: Fewest tuning chains a chain's mean and covariance are fitted from.
+MIN_CHAINS = 30
 
 
 def with_uncertainty(markers, *, method=None, table=None, points=None):
@@ -126,7 +144,10 @@ def with_uncertainty(markers, *, method=None, table=None, points=None):
 def marker_radii(
     markers, *, method=None, table=None, points=None, level=LEVEL, terms=TERMS, evidence=None
 ):
-    """Each marker's radius at one quantile ``level``, in the markers' units.
+    """Each marker's radius at one quantile ``level``, in the markers' units: its
+    group's, widened by its chain's :func:`atypicality` where the table's
+    entry holds a model of it (and the markers' frame says how to reach the
+    CAESAR frame).
 
     Parameters are those of :func:`with_uncertainty`, and:
 
@@ -166,13 +187,83 @@ def marker_radii(
         evidence = marker_evidence(markers, points)
     # the entry's own terms, in its order (an older entry knows fewer of them)
     terms = [term for term in entry.get("terms", table.get("terms", TERMS)) if term in terms]
+    widening = _widening(markers, entry.get("atypicality"))
     radii = {}
-    for name in MARKER_NAMES:
+    for name, wider in zip(MARKER_NAMES, widening):
         groups = entry["markers"].get(name, {})
         keys = [key for key in group_keys(evidence[name], terms) if key in groups]
         if keys and np.isfinite(markers[name]).all():
-            radii[name] = scale * groups[keys[0]]["radius"][column]
+            radii[name] = scale * wider * groups[keys[0]]["radius"][column]
     return radii
+
+
+def atypicality(markers, chains):
+    """(13,) float : each marker's chain's Mahalanobis distance from the tuning chains.
+
+    Parameters
+    ----------
+    markers : MarkerSet
+        An estimate whose frame holds its stature and how to take it to the
+        CAESAR frame (every estimate's does).
+    chains : dict
+        Per chain of :data:`CHAINS`, ``{"mean": (6,), "precision": (6, 6)}``
+        of the tuning estimates' :func:`chain_vectors` (a table entry's
+        ``atypicality["chains"]``).
+
+    Returns
+    -------
+    (13,) float
+        ``nan`` for a marker whose chain has a marker missing, or a chain
+        the table has no model of.
+    """
+    out = np.full(len(MARKER_NAMES), np.nan)
+    for (chain, names), vector in chain_vectors(markers).items():
+        model = chains.get(chain)
+        if model is None or not np.isfinite(vector).all():
+            continue
+        offset = vector - np.asarray(model["mean"])
+        distance = float(np.sqrt(max(offset @ np.asarray(model["precision"]) @ offset, 0.0)))
+        for name in names:
+            out[MARKER_NAMES.index(name)] = distance
+    return out
+
+
+def chain_vectors(markers):
+    """Each chain's pose: ``{(chain, its marker names): (6,) float}``, shares of stature.
+
+    An arm: its elbow less its shoulder, its wrist less its elbow; a leg:
+    knee less hip, ankle less knee (the right side's mirrored across, so both
+    sides share one model); the head: the head less the shoulders' middle,
+    and the left shoulder less the right. In the CAESAR frame, so the
+    vectors do not depend on the scan's own axes or units.
+    """
+    caesar = to_caesar(markers) / _stature_mm(markers)
+    at = dict(zip(MARKER_NAMES, caesar))
+    out = {}
+    for chain, joints in CHAINS.items():
+        if chain == "head":
+            middle = (at["left_shoulder"] + at["right_shoulder"]) / 2
+            vector = np.r_[at["head"] - middle, at["left_shoulder"] - at["right_shoulder"]]
+            out[chain, ("head",)] = vector
+            continue
+        for side, mirror in (("left", 1.0), ("right", -1.0)):
+            names = tuple(f"{side}_{joint}" for joint in joints)
+            top, middle, end = (at[name] * [mirror, 1.0, 1.0] for name in names)
+            out[chain, names] = np.r_[middle - top, end - middle]
+    return out
+
+
+def _widening(markers, model):
+    """(13,) float : ``1 + b d`` per marker (1 without a model, a frame to read, or a d)."""
+    ones = np.ones(len(MARKER_NAMES))
+    if not model:
+        return ones
+    try:
+        distance = atypicality(markers, model["chains"])
+    except InputError:  # a frame that does not say how to reach the CAESAR frame
+        return ones
+    slopes = np.array([model["slopes"].get(n.rpartition("_")[2], 0.0) for n in MARKER_NAMES])
+    return np.where(np.isfinite(distance), 1.0 + slopes * np.nan_to_num(distance), 1.0)
 
 
 def marker_evidence(markers, points=None):
@@ -234,7 +325,9 @@ def group_keys(evidence, terms=TERMS):
     return ["/".join(values[:n]) for n in range(len(values), 0, -1)] + ["all"]
 
 
-def fit_table(samples, *, levels=LEVELS, min_count=MIN_COUNT, by_stature=True, source=""):
+def fit_table(
+    samples, *, levels=LEVELS, min_count=MIN_COUNT, by_stature=True, widen=True, source=""
+):
     """A calibration table: per method, marker and evidence group, the error quantiles.
 
     Parameters
@@ -250,6 +343,11 @@ def fit_table(samples, *, levels=LEVELS, min_count=MIN_COUNT, by_stature=True, s
     by_stature : bool
         Fit the errors as shares of each estimate's stature (radii then grow
         with the body) rather than in mm.
+    widen : bool
+        Fit how the errors grow with the :func:`atypicality` of the markers'
+        chains, and the quantiles of the errors divided by it (the entry's
+        ``atypicality``); left out when an estimate's frame cannot be taken
+        to the CAESAR frame, or a chain has fewer than :data:`MIN_CHAINS`.
     source : str
         What the table was fitted on, kept in it.
 
@@ -258,9 +356,11 @@ def fit_table(samples, *, levels=LEVELS, min_count=MIN_COUNT, by_stature=True, s
     dict
         JSON-ready: ``{"levels", "min_count", "terms", "methods": {method:
         {"source", "scans", "scale", "terms", "markers": {name: {group:
-        {"count", "radius"}}}}}}``; a radius is a share of stature (``scale``
-        ``"stature"``) or mm (``"mm"``), one per level; a group's key joins
-        its evidence in the order of ``terms`` (:func:`group_keys`).
+        {"count", "radius"}}}, "atypicality": {"chains": {chain: {"mean",
+        "precision"}}, "slopes": {joint: b}}}}}``; a radius is a share of
+        stature (``scale`` ``"stature"``) or mm (``"mm"``), one per level; a
+        group's key joins its evidence in the order of ``terms``
+        (:func:`group_keys`).
     """
     levels = [float(q) for q in levels]
     if not levels or not all(0 < q < 1 for q in levels):
@@ -268,8 +368,8 @@ def fit_table(samples, *, levels=LEVELS, min_count=MIN_COUNT, by_stature=True, s
     methods = {}
     for method, rows in samples.items():
         rows = list(rows)
-        groups = {}  # (joint, key) -> errors
-        for estimate, truth, evidence in rows:
+        all_errors = []
+        for estimate, truth, _ in rows:
             errors = marker_errors(estimate, truth)
             if by_stature:
                 stature = _stature_mm(estimate)
@@ -279,6 +379,11 @@ def fit_table(samples, *, levels=LEVELS, min_count=MIN_COUNT, by_stature=True, s
                         f"{estimate.frame.get('stature')!r} in {estimate.scan or 'a scan'}"
                     )
                 errors = errors / stature
+            all_errors.append(errors)
+        model = _fit_widening([row[0] for row in rows], np.array(all_errors)) if widen else None
+        groups = {}  # (joint, key) -> errors
+        for (estimate, _, evidence), errors in zip(rows, all_errors):
+            errors = errors / _widening(estimate, model)
             for name, error in zip(MARKER_NAMES, errors):
                 if not np.isfinite(error):
                     continue
@@ -302,7 +407,50 @@ def fit_table(samples, *, levels=LEVELS, min_count=MIN_COUNT, by_stature=True, s
             "terms": list(TERMS),
             "markers": markers,
         }
+        if model:
+            methods[method]["atypicality"] = model
     return {"levels": levels, "min_count": int(min_count), "terms": list(TERMS), "methods": methods}
+
+
+def _fit_widening(estimates, errors):
+    """The entry's ``atypicality``: per chain the tuning chains' mean and precision,
+    per joint the slope ``b`` of its errors against ``d`` over the line's
+    value at ``d = 0``, 0 where the errors do not grow with ``d`` (an unusual
+    pose only widens a radius). The line is Theil-Sen's, the median of the
+    pairwise slopes, so the few markers a degradation puts 100 mm off do not
+    set it (on tune, fitted on the half of its subjects with the more usual
+    poses, the other half's coverage: least squares 0.617, least squares on
+    the unflagged markers 0.628, Theil-Sen 0.633, none 0.552). None when an
+    estimate's frame cannot be taken to the CAESAR frame or a chain has too
+    few estimates."""
+    try:
+        vectors = [chain_vectors(estimate) for estimate in estimates]
+    except InputError:
+        return None
+    chains = {}
+    for chain in CHAINS:
+        stack = np.array([v for per in vectors for (c, _), v in per.items() if c == chain])
+        stack = stack[np.isfinite(stack).all(axis=1)] if len(stack) else stack
+        if len(stack) < MIN_CHAINS:
+            return None
+        chains[chain] = {
+            "mean": [float(f"{v:.6g}") for v in stack.mean(axis=0)],
+            "precision": [
+                [float(f"{v:.6g}") for v in row] for row in np.linalg.pinv(np.cov(stack.T))
+            ],
+        }
+    distance = np.array([atypicality(estimate, chains) for estimate in estimates])
+    slopes = {}
+    for joints in CHAINS.values():
+        for joint in joints:
+            columns = [i for i, n in enumerate(MARKER_NAMES) if n.rpartition("_")[2] == joint]
+            d, e = distance[:, columns].ravel(), errors[:, columns].ravel()
+            ok = np.isfinite(d) & np.isfinite(e)
+            slope, intercept = theilslopes(e[ok], d[ok])[:2] if ok.sum() >= MIN_CHAINS else (0, 0)
+            slopes[joint] = (
+                float(f"{slope / intercept:.6g}") if slope > 0 and intercept > 0 else 0.0
+            )
+    return {"chains": chains, "slopes": slopes}
 
 
 def coverage(errors, radii, factors=1.0):

@@ -806,7 +806,7 @@ def plot_calibration(
         ax.set(ylim=(0, 1.35), ylabel="share within the 68 % radius")
         ax.set_yticks(np.linspace(0, 1, 6))  # the room above 1 is the legend's
         ax.set_title("68 % coverage by group of markers", fontsize="medium")
-        ax.legend(fontsize="x-small", loc="upper center", ncols=2)
+        ax.legend(fontsize="x-small", loc="upper center")
     if title:
         fig.suptitle(title)
     if path is not None:

@@ -287,3 +287,111 @@ def test_an_estimate_gets_a_radius_for_every_marker_from_the_shipped_table():
     # mm radii of a body's joints: more than a millimetre, less than a limb
     assert all(1.0 < r < 500.0 for r in [*with_points.values(), *flags_only.values()])
     assert with_points != flags_only  # the points sharpen at least one marker's radius
+
+
+SKELETON = {
+    "head": (0.0, 0.0, 1650.0),
+    "shoulder": (180.0, 0.0, 1450.0),
+    "elbow": (200.0, 0.0, 1200.0),
+    "wrist": (200.0, 0.0, 960.0),
+    "hip": (90.0, 0.0, 950.0),
+    "knee": (95.0, 0.0, 500.0),
+    "ankle": (100.0, 0.0, 80.0),
+}
+
+
+def _posed(bends):
+    """(13, 3) markers of a standing skeleton (mm, CAESAR frame) whose forearms are bent
+    forwards by ``bends`` (left, right) degrees at the elbow."""
+    out = []
+    for name in MARKER_NAMES:
+        side, _, joint = name.rpartition("_")
+        x, y, z = SKELETON[joint]
+        mirror = -1.0 if side == "right" else 1.0
+        if joint == "wrist":
+            a = np.radians(bends[0 if side == "left" else 1])
+            ex, _, ez = SKELETON["elbow"]
+            x, y, z = ex, -240.0 * np.sin(a), ez - 240.0 * np.cos(a)
+        out.append((mirror * x, y, z))
+    return np.array(out)
+
+
+ARM_JOINTS = ("shoulder", "elbow", "wrist")
+
+
+def _bent_arm_samples(rng, n, bend_sd):
+    """Estimates whose arm markers' errors grow with the elbow's bend (per-axis sd
+    4 mm x (1 + bend / 20 degrees)), the others' not (4 mm)."""
+    out = []
+    arm = np.array([n.rpartition("_")[2] in ARM_JOINTS for n in MARKER_NAMES])
+    for _ in range(n):
+        bends = np.abs(rng.normal(0.0, bend_sd, 2))
+        truth = _posed(bends)
+        sd = np.full(13, 4.0)
+        for k, side in enumerate(("left", "right")):
+            rows = [i for i, m in enumerate(MARKER_NAMES) if m.startswith(side) and arm[i]]
+            sd[rows] = 4.0 * (1.0 + bends[k] / 20.0)
+        estimate = truth + rng.normal(0.0, 1.0, (13, 3)) * sd[:, None]
+        est = MarkerSet.from_array(estimate, method="demo", frame=IDENTITY | {"stature": 1800.0})
+        out.append((est, MarkerSet.from_array(truth), marker_evidence(est)))
+    return out
+
+
+def test_chain_vectors_are_shares_of_stature_in_the_caesar_frame_mirrored_on_the_right():
+    from geomark.uncertainty import chain_vectors
+
+    ms = MarkerSet.from_array(_posed((0.0, 30.0)), frame=IDENTITY | {"stature": 1800.0})
+    vectors = chain_vectors(ms)
+    left = vectors["arm", ("left_shoulder", "left_elbow", "left_wrist")]
+    right = vectors["arm", ("right_shoulder", "right_elbow", "right_wrist")]
+    np.testing.assert_allclose(left, np.r_[20.0, 0.0, -250.0, 0.0, 0.0, -240.0] / 1800.0)
+    a = np.radians(30.0)
+    np.testing.assert_allclose(
+        right, np.r_[20.0, 0.0, -250.0, 0.0, -240.0 * np.sin(a), -240.0 * np.cos(a)] / 1800.0
+    )
+    # the same body in metres, in a frame turned about the vertical, reads the same
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    frame = {"rotation": turn.tolist(), "origin": [0.0, 0.0, 0.0], "scale_to_mm": 1000.0}
+    in_m = MarkerSet.from_array(
+        _posed((0.0, 30.0)) @ turn / 1000.0, units="m", frame=frame | {"stature": 1.8}
+    )
+    for key, vector in chain_vectors(in_m).items():
+        np.testing.assert_allclose(vector, vectors[key], atol=1e-12)
+
+
+def test_radii_widen_with_an_unusual_pose_and_stay_calibrated_beyond_the_tuning_poses():
+    from geomark.uncertainty import atypicality
+
+    rng = np.random.default_rng(21)
+    tune = _bent_arm_samples(rng, 300, bend_sd=15.0)
+    wider = _bent_arm_samples(rng, 300, bend_sd=40.0)  # arms bent further than in tune
+    widened = fit_table({"demo": tune})
+    plain = fit_table({"demo": tune}, widen=False)
+    model = widened["methods"]["demo"]["atypicality"]
+    assert "atypicality" not in plain["methods"]["demo"]
+    # the arm's errors grow with the pose's distance from tune's
+    assert model["slopes"]["elbow"] > 0.5 and model["slopes"]["wrist"] > 0.5
+    frame = IDENTITY | {"stature": 1800.0}
+    straight = MarkerSet.from_array(_posed((0.0, 0.0)), method="demo", frame=frame)
+    bent = MarkerSet.from_array(_posed((0.0, 70.0)), method="demo", frame=frame)
+    i = MARKER_NAMES.index("right_wrist")
+    assert atypicality(bent, model["chains"])[i] > 3 * atypicality(straight, model["chains"])[i]
+    assert (
+        marker_radii(bent, table=widened)["right_wrist"]
+        > 2 * (marker_radii(straight, table=widened)["right_wrist"])
+    )
+    arm = [i for i, n in enumerate(MARKER_NAMES) if n.rpartition("_")[2] in ARM_JOINTS]
+
+    def covered(samples, table, columns=slice(None)):
+        errors = [np.linalg.norm(e.to_array() - t.to_array(), axis=1) for e, t, _ in samples]
+        radii = [[marker_radii(e, table=table)[n] for n in MARKER_NAMES] for e, _, _ in samples]
+        return coverage(np.array(errors)[:, columns], np.array(radii)[:, columns])
+
+    # on fresh subjects of tune's poses the widened radii are calibrated ...
+    same = _bent_arm_samples(rng, 300, bend_sd=15.0)
+    assert covered(same, widened) == pytest.approx(0.68, abs=0.04)
+    # ... and on arms bent further they stay near it (0.74 measured), where
+    # the plain radii fall far short (0.40)
+    assert covered(wider, widened, arm) == pytest.approx(0.68, abs=0.08)
+    assert covered(wider, plain, arm) < 0.5
+    assert covered(wider, widened) == pytest.approx(0.68, abs=0.06)

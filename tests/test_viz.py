@@ -127,3 +127,32 @@ def test_the_3d_stages_show_the_trunks_axis_the_shoulders_are_read_upright_from(
     np.testing.assert_allclose([x[0], z[0], z[1]], [pelvis[0], pelvis[1], stages.parts.neck])
     assert np.arctan2(x[1] - x[0], z[1] - z[0]) == pytest.approx(lean)
     assert not [line for line in side.lines if line.get_label().startswith("trunk axis")]
+
+
+def test_calibration_figure_keeps_each_legend_inside_its_panel(tmp_path):
+    from geomark.viz import plot_calibration
+
+    levels = np.array([0.1, 0.5, 0.68, 0.9])
+    labels = [
+        "geomark: stature",
+        "geomark: stature + flags + view + enclosure",
+        "geomark: stature + flags + view + enclosure + atypicality",
+    ]
+    observed = {label: levels - 0.02 * i for i, label in enumerate(labels)}
+    groups = {label: {"unflagged": 0.7, "flagged": 0.6, "open": 0.65} for label in labels}
+    factors = np.array([0.5, 1.0, 2.0])
+    path = tmp_path / "calibration.png"
+    fig = plot_calibration(
+        levels, observed, factors=factors, within={"geomark": [0.2, 0.68, 0.95]},
+        reference=[0.17, 0.68, 0.99], by_group=groups, path=path,
+    )  # fmt: skip
+    assert path.stat().st_size > 0
+    axes = fig.axes
+    assert len(axes) == 3
+    fig.draw_without_rendering()  # lays the figure out as savefig did
+    for ax in axes:
+        box, panel = ax.get_legend().get_window_extent(), ax.get_window_extent()
+        # three long labels fit the bars' panel, above its bars, not over the next panel
+        assert panel.x0 - 1 <= box.x0 and box.x1 <= panel.x1 + 1
+    bars = axes[2]
+    assert len(bars.patches) == 3 * 3
