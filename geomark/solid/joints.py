@@ -359,9 +359,10 @@ def joint_markers(parts, points):
     # the shoulder markers of a leaning trunk are read on it turned upright
     # (the arm chain's elbow and wrist stay in the scan's frame: their
     # constants were fitted with its anchor, and turning them made tune worse).
-    # The upright arm's centre line is traced again, about 7 ms an arm.
-    # Turning the line already traced would save that, but the line starts
-    # at the arm's highest point, which the turn moves: not tried
+    # The upright arm's centre line is traced again, about 7 ms an arm, as
+    # far as the chain's anchor needs it (not its end at the hand). Turning
+    # the line already traced would save that, but the line starts at the
+    # arm's highest point, which the turn moves: not tried
     angle, pivot = trunk_lean(parts)
     upright, upright_points = _turned_upright(parts, points, angle, pivot)
     for side, name in ((1, "left"), (-1, "right")):
@@ -676,11 +677,14 @@ class ArmLine(typing.NamedTuple):
     radius: float  #: the arm's radius (:func:`arm_radius`)
 
 
-def arm_line(parts, side, points):
+def arm_line(parts, side, points, *, to_the_hand=True):
     """The arm's centre line and chain anchor as :func:`arm_joints` reads
     them, None when the arm cannot be followed (a line of fewer than 6
     points or shorter than 20 % of stature). A single view's line and
-    anchor are moved back to the arm's axis; the line ends at the hand."""
+    anchor are moved back to the arm's axis. The line ends at the hand and
+    leaves out the strips of the trunk's surface beside the forearm unless
+    ``to_the_hand`` is False: the anchor and the upper arm's angle, read
+    before, are the same either way."""
     h = parts.stature
     cloud, line, along = arm_centre_line(parts.arms[side], h)
     if len(line) < 6 or along[-1] < 0.2 * h:
@@ -694,8 +698,9 @@ def arm_line(parts, side, points):
         # the axis; the shoulder's top is seen from the front as well
         back = np.array([0.0, np.pi / 4 * radius, 0.0])
         line, shoulder = line + back, shoulder + back
-    cloud, line, along = _ending_at_the_hand(cloud, line, along, shoulder, h)
-    cloud, line, along = _off_the_trunk(cloud, line, along, parts.torso, h)
+    if to_the_hand:
+        cloud, line, along = _ending_at_the_hand(cloud, line, along, shoulder, h)
+        cloud, line, along = _off_the_trunk(cloud, line, along, parts.torso, h)
     return ArmLine(cloud, line, along, shoulder, upper_arm_sin, radius)
 
 
@@ -734,15 +739,20 @@ def _off_the_trunk(cloud, line, along, torso, h):
     hip or the buttock that the slabs gave the arm where a forearm or hand
     lies against them. The line then steps straight across each run, and
     the path lengths beyond it shorten by what the run added."""
-    touch = TRUNK_TOUCH * h
-    low, high = cloud.min(axis=0) - touch, cloud.max(axis=0) + touch
-    near = torso[np.all((torso >= low) & (torso <= high), axis=1)]
-    if len(line) < TRUNK_RUN + 1 or not len(near):
+    beyond = along >= UPPER_ARM * h  # the arm's top lies against the shoulder
+    if len(line) < TRUNK_RUN + 1 or beyond.sum() < TRUNK_RUN:
         return cloud, line, along
-    distance, _ = cKDTree(near).query(cloud, distance_upper_bound=touch)
     nearest, groups = _by_line_point(cloud, line)
-    on = np.array([len(g) > 0 and np.mean(distance[g] < touch) >= ON_TRUNK for g in groups])
-    on &= along >= UPPER_ARM * h  # the arm's top lies against the shoulder
+    read = beyond[nearest]
+    touch = TRUNK_TOUCH * h
+    low, high = cloud[read].min(axis=0) - touch, cloud[read].max(axis=0) + touch
+    near = torso[(torso[:, 2] >= low[2]) & (torso[:, 2] <= high[2])]  # heights first: fewer
+    near = near[np.all((near >= low) & (near <= high), axis=1)]
+    if not len(near):
+        return cloud, line, along
+    touching = np.zeros(len(cloud), dtype=bool)
+    touching[read] = cKDTree(near).query(cloud[read], distance_upper_bound=touch)[0] < touch
+    on = np.array([len(g) > 0 and touching[g].mean() >= ON_TRUNK for g in groups]) & beyond
     keep = np.ones(len(line), dtype=bool)
     for run in np.split(np.arange(len(line)), np.flatnonzero(np.diff(on)) + 1):
         if on[run[0]] and len(run) >= TRUNK_RUN:
@@ -803,7 +813,7 @@ def upright_shoulder(upright, side, points, elbow):
     """The shoulder marker of a leaning trunk, read on its ``upright`` parts
     and ``points`` (:func:`trunk_lean`) with its ``elbow`` turned with them
     (None where it was not found)."""
-    arm = arm_line(upright, side, points)
+    arm = arm_line(upright, side, points, to_the_hand=False)
     if arm is None:
         return shoulder_marker(upright, side, points, shoulder_centre(upright, side, points), None)
     return shoulder_marker(upright, side, points, arm.anchor, arm.upper_arm_sin, elbow=elbow)
