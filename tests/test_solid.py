@@ -539,6 +539,27 @@ def test_no_legs_is_not_a_person():
         find_parts(pole, 1700.0)
 
 
+def test_legs_a_sparse_grid_joins_are_still_two_legs(monkeypatch):
+    from geomark.solid import parts as solid_parts
+
+    # a sparse scan of legs standing close: the grid the slabs are cut into
+    # pieces on joins them in nearly every slab, the gap between them stays
+    body = make_body(4000, person=5, leg_spread=0.04, rng=1)
+    prepared = prepare_scan(body.points, rng=0)
+    found = find_parts(prepared.points, prepared.stature)
+    for side in (1, -1):
+        assert len(found.legs[side]) >= 5
+        assert np.all(side * (found.legs[side][:, 1] - found.midline) > 0)
+    markers, _ = joint_markers(found, prepared.points)
+    errors = np.linalg.norm(prepared.frame.to_input(markers) - body.truth.to_array(), axis=1)
+    ankles = [MARKER_NAMES.index(n) for n in ("left_ankle", "right_ankle")]
+    assert np.all(errors[ankles] < 30.0)
+    # counting only the slabs where they are separate pieces refused them
+    monkeypatch.setattr(solid_parts, "LEGS_GAP", np.inf)
+    with pytest.raises(NotAHumanScanError, match="apart in only"):
+        find_parts(prepared.points, prepared.stature)
+
+
 # --- joints -----------------------------------------------------------------
 
 

@@ -48,9 +48,12 @@ LIMB_DEPTH = 1.4
 HAND_DEPTH = 0.065
 #: No arm reaches above this height (of stature; the acromia are at ~0.82).
 ARM_TOP = 0.86
-#: Two legs are apart (separate pieces) in at least this many slabs below
-#: the crotch: a pole split down its middle is not two legs.
+#: Two legs are apart (separate pieces, or one piece with a gap across it
+#: between the legs' centres wider than LEGS_GAP grid cells, which the grid
+#: joins on a sparse scan) in at least this many slabs below the crotch: a
+#: pole split down its middle is not two legs.
 MIN_APART = 5
+LEGS_GAP = 0.8
 #: A piece nearer than this to a leg's last centre continues the leg (of stature).
 LEG_STEP = 0.07
 #: A leg's outline from the slab below, in this many bins of angle round
@@ -346,6 +349,7 @@ def _follow_legs(slabs, stature, cell, midline):
             both = pieces[nearest[1]]
             cut = (last[1][1] + last[-1][1]) / 2
             legs = {side: both[side * (both[:, 0] - cut) >= 0] for side in (1, -1)}
+            apart += _gap_across(both[:, 0], last[-1][1], last[1][1]) > LEGS_GAP * cell
         else:
             legs = {side: pieces[j] for side, j in nearest.items() if j >= 0}
             apart += len(legs) == 2
@@ -381,6 +385,13 @@ def _follow_legs(slabs, stature, cell, midline):
     legs = {side: np.array(rows) for side, rows in sections.items()}
     loose = {s: np.concatenate(p) if p else np.zeros((0, 3)) for s, p in loose.items()}
     return legs, crotch, loose
+
+
+def _gap_across(x, low, high):
+    """The widest stretch across (mm) between ``low`` and ``high`` holding none
+    of the points' ``x``: the space between two legs that one piece holds."""
+    between = np.sort(x[(x > low) & (x < high)])
+    return float(np.diff(np.r_[low, between, high]).max()) if high > low else 0.0
 
 
 def _jumped(section, last):
