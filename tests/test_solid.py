@@ -1105,6 +1105,10 @@ def test_runs_of_the_arms_line_on_the_trunks_surface_are_dropped():
     assert len(_off_the_trunk(cloud, short, short_along, trunk, h)[1]) == len(short)
     early = along - along[k] + 0.5 * UPPER_ARM * h
     assert len(_off_the_trunk(cloud, line, early, trunk, h)[1]) == len(line)
+    # beyond the upper arm the line holds none of the arm's points: left as it is
+    top = arm[arm[:, 2] > 1300.0]
+    unchanged = _off_the_trunk(top, line, along, trunk, h)
+    assert len(unchanged[0]) == len(top) and len(unchanged[1]) == len(line)
 
 
 def test_a_strip_of_the_hip_taken_with_the_forearm_does_not_move_the_wrist(sample_parts):

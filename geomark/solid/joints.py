@@ -744,6 +744,8 @@ def _off_the_trunk(cloud, line, along, torso, h):
         return cloud, line, along
     nearest, groups = _by_line_point(cloud, line)
     read = beyond[nearest]
+    if not read.any():
+        return cloud, line, along
     touch = TRUNK_TOUCH * h
     low, high = cloud[read].min(axis=0) - touch, cloud[read].max(axis=0) + touch
     near = torso[(torso[:, 2] >= low[2]) & (torso[:, 2] <= high[2])]  # heights first: fewer
