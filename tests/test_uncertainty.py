@@ -395,3 +395,23 @@ def test_radii_widen_with_an_unusual_pose_and_stay_calibrated_beyond_the_tuning_
     assert covered(wider, widened, arm) == pytest.approx(0.68, abs=0.08)
     assert covered(wider, plain, arm) < 0.5
     assert covered(wider, widened) == pytest.approx(0.68, abs=0.06)
+
+
+def test_a_frame_that_cannot_reach_the_caesar_frame_keeps_the_groups_radius():
+    rng = np.random.default_rng(4)
+    table = fit_table({"demo": _bent_arm_samples(rng, 60, bend_sd=15.0)})
+    assert "atypicality" in table["methods"]["demo"]
+    bent = _posed((0.0, 70.0))
+    placed = MarkerSet.from_array(bent, method="demo", frame=IDENTITY | {"stature": 1800.0})
+    bare = MarkerSet.from_array(bent, method="demo", frame={"stature": 1800.0})
+    group = table["methods"]["demo"]["markers"]["right_wrist"]["unflagged"]["radius"][AT68]
+    # without rotation, origin and scale the pose cannot be read: no widening
+    assert marker_radii(bare, table=table)["right_wrist"] == pytest.approx(group * 1800.0)
+    assert marker_radii(placed, table=table)["right_wrist"] > 1.5 * group * 1800.0
+    # a chain with a marker missing is not widened either
+    missing = bent.copy()
+    missing[MARKER_NAMES.index("right_elbow")] = np.nan
+    gap = MarkerSet.from_array(missing, method="demo", frame=IDENTITY | {"stature": 1800.0})
+    radii = marker_radii(gap, table=table)
+    assert "right_elbow" not in radii
+    assert radii["right_wrist"] == pytest.approx(group * 1800.0)
