@@ -60,8 +60,9 @@ CONFIGS = (
     ("stature + atypicality", True, (), True),
     ("stature + flags + view + enclosure + atypicality", True, uncertainty.TERMS, True),
 )
-#: The configuration the shipped table is used with.
+#: The configuration the shipped table is used with, and those the figure draws.
 FINAL = CONFIGS[-1][0]
+DRAWN = ("stature", "stature + flags + view + enclosure", FINAL)
 
 
 def main(argv=None):
@@ -93,7 +94,7 @@ def main(argv=None):
             widen=widen,
             source=source,
         )
-        for _, by_stature, _, widen in CONFIGS
+        for by_stature, widen in sorted({(config[1], config[3]) for config in CONFIGS})
     }
     if args.out_table:
         # a rerun with fewer methods keeps the others' calibration
@@ -262,7 +263,7 @@ def report_text(tables, tune, report, args):
             radii = radii_array(rows, tables[by_stature, widen], terms)
             summary.append(_summary_row(method, label, rows, radii, levels))
             observed = [uncertainty.coverage(errors, radii[:, j]) for j in range(len(levels))]
-            if label in (CONFIGS[1][0], CONFIGS[6][0], FINAL):
+            if label in DRAWN:
                 curves["observed"][f"{method}: {label}"] = observed
                 curves["by_group"][f"{method}: {label}"] = {
                     group: uncertainty.coverage(errors[mask], radii[:, at68][mask])

@@ -97,6 +97,8 @@ ENCLOSURE_BAND = 0.01
 CHAINS = {"arm": ("shoulder", "elbow", "wrist"), "leg": ("hip", "knee", "ankle"), "head": ("head",)}
 #: Fewest tuning chains a chain's mean and covariance are fitted from.
 MIN_CHAINS = 30
+#: Each marker's joint (``"left_elbow"`` -> ``"elbow"``), in MARKER_NAMES' order.
+_JOINTS = tuple(name.rpartition("_")[2] for name in MARKER_NAMES)
 
 
 def with_uncertainty(markers, *, method=None, table=None, points=None):
@@ -216,8 +218,13 @@ def atypicality(markers, chains):
         ``nan`` for a marker whose chain has a marker missing, or a chain
         the table has no model of.
     """
+    return _distances(chain_vectors(markers), chains)
+
+
+def _distances(vectors, chains):
+    """(13,) float : :func:`atypicality` from an estimate's :func:`chain_vectors`."""
     out = np.full(len(MARKER_NAMES), np.nan)
-    for (chain, names), vector in chain_vectors(markers).items():
+    for (chain, names), vector in vectors.items():
         model = chains.get(chain)
         if model is None or not np.isfinite(vector).all():
             continue
@@ -262,8 +269,13 @@ def _widening(markers, model):
         distance = atypicality(markers, model["chains"])
     except InputError:  # a frame that does not say how to reach the CAESAR frame
         return ones
-    slopes = np.array([model["slopes"].get(n.rpartition("_")[2], 0.0) for n in MARKER_NAMES])
-    return np.where(np.isfinite(distance), 1.0 + slopes * np.nan_to_num(distance), 1.0)
+    return _widened(distance, model["slopes"])
+
+
+def _widened(distance, slopes):
+    """``1 + b d`` for markers' (..., 13) distances, 1 where a distance is nan."""
+    b = np.array([slopes.get(joint, 0.0) for joint in _JOINTS])
+    return np.where(np.isfinite(distance), 1.0 + b * np.nan_to_num(distance), 1.0)
 
 
 def marker_evidence(markers, points=None):
@@ -380,21 +392,21 @@ def fit_table(
                     )
                 errors = errors / stature
             all_errors.append(errors)
-        model = _fit_widening([row[0] for row in rows], np.array(all_errors)) if widen else None
+        all_errors = np.array(all_errors).reshape(len(rows), len(MARKER_NAMES))
+        model, widening = None, np.ones_like(all_errors)
+        if widen:
+            model, widening = _fit_widening([row[0] for row in rows], all_errors)
         groups = {}  # (joint, key) -> errors
-        for (estimate, _, evidence), errors in zip(rows, all_errors):
-            errors = errors / _widening(estimate, model)
-            for name, error in zip(MARKER_NAMES, errors):
+        for (_, _, evidence), errors in zip(rows, all_errors / widening):
+            for name, joint, error in zip(MARKER_NAMES, _JOINTS, errors):
                 if not np.isfinite(error):
                     continue
-                joint = name.rpartition("_")[2]
                 for terms in _subsets(TERMS):
                     if all(term in evidence[name] for term in terms):
                         key = group_keys(evidence[name], terms)[0]
                         groups.setdefault((joint, key), []).append(error)
         markers = {}
-        for name in MARKER_NAMES:
-            joint = name.rpartition("_")[2]
+        for name, joint in zip(MARKER_NAMES, _JOINTS):
             markers[name] = {
                 key: {"count": len(errors), "radius": _quantiles(errors, levels)}
                 for (j, key), errors in sorted(groups.items())
@@ -420,37 +432,40 @@ def _fit_widening(estimates, errors):
     pairwise slopes, so the few markers a degradation puts 100 mm off do not
     set it (on tune, fitted on the half of its subjects with the more usual
     poses, the other half's coverage: least squares 0.617, least squares on
-    the unflagged markers 0.628, Theil-Sen 0.633, none 0.552). None when an
-    estimate's frame cannot be taken to the CAESAR frame or a chain has too
-    few estimates."""
+    the unflagged markers 0.628, Theil-Sen 0.633, none 0.552).
+
+    Returns the model and the estimates' (n, 13) ``1 + b d``; None and ones
+    when an estimate's frame cannot be taken to the CAESAR frame or a chain
+    has too few estimates."""
+    none = None, np.ones_like(errors)
     try:
         vectors = [chain_vectors(estimate) for estimate in estimates]
     except InputError:
-        return None
+        return none
     chains = {}
     for chain in CHAINS:
         stack = np.array([v for per in vectors for (c, _), v in per.items() if c == chain])
         stack = stack[np.isfinite(stack).all(axis=1)] if len(stack) else stack
         if len(stack) < MIN_CHAINS:
-            return None
+            return none
         chains[chain] = {
             "mean": [float(f"{v:.6g}") for v in stack.mean(axis=0)],
             "precision": [
                 [float(f"{v:.6g}") for v in row] for row in np.linalg.pinv(np.cov(stack.T))
             ],
         }
-    distance = np.array([atypicality(estimate, chains) for estimate in estimates])
+    distance = np.array([_distances(per, chains) for per in vectors])
     slopes = {}
     for joints in CHAINS.values():
         for joint in joints:
-            columns = [i for i, n in enumerate(MARKER_NAMES) if n.rpartition("_")[2] == joint]
+            columns = [i for i, j in enumerate(_JOINTS) if j == joint]
             d, e = distance[:, columns].ravel(), errors[:, columns].ravel()
             ok = np.isfinite(d) & np.isfinite(e)
             slope, intercept = theilslopes(e[ok], d[ok])[:2] if ok.sum() >= MIN_CHAINS else (0, 0)
             slopes[joint] = (
                 float(f"{slope / intercept:.6g}") if slope > 0 and intercept > 0 else 0.0
             )
-    return {"chains": chains, "slopes": slopes}
+    return {"chains": chains, "slopes": slopes}, _widened(distance, slopes)
 
 
 def coverage(errors, radii, factors=1.0):
