@@ -1041,6 +1041,83 @@ def test_a_wrist_whose_fingertips_disagree_with_its_elbow_keeps_its_place_and_is
     assert not flags["left_elbow"] and not flags["right_wrist"]
 
 
+def _bent_arm(parts, points, short, rng):
+    """The sample's left arm replaced by tubes: an upper arm hanging down to
+    an elbow ``short`` mm nearer the chain's anchor than UPPER_ARM, a forearm
+    and hand held forwards (15 degrees down). Returns the parts, elbow and wrist."""
+    from geomark.solid.joints import FOREARM, HAND_LENGTH, UPPER_ARM, arm_line
+
+    h = parts.stature
+    top = parts.arms[1][np.argmax(parts.arms[1][:, 2])]
+    fore = np.array([0.0, -np.cos(np.radians(15.0)), -np.sin(np.radians(15.0))])
+
+    def arm(elbow):
+        wrist = elbow + FOREARM * h * fore
+        cloud = np.concatenate([
+            _tube_along([elbow[0], elbow[1], top[2]], elbow, 0.02 * h, 6000, rng),
+            _tube_along(elbow, wrist, 0.016 * h, 6000, rng),
+            _tube_along(wrist, wrist + HAND_LENGTH * h * fore, 0.012 * h, 2500, rng),
+        ])  # fmt: skip
+        return dataclasses.replace(parts, arms={1: cloud, -1: parts.arms[-1]}), wrist
+
+    # the anchor comes from the trunk and the upper arm's angle: the same
+    # for any elbow on the upper arm's vertical
+    anchor = arm_line(arm(top - [0.0, 0.0, 300.0])[0], 1, points).anchor
+    reach = UPPER_ARM * h - short
+    elbow = top.copy()
+    elbow[2] = anchor[2] - np.sqrt(reach**2 - np.sum((top - anchor)[:2] ** 2))
+    bent, wrist = arm(elbow)
+    return bent, elbow, wrist
+
+
+@pytest.mark.parametrize("short", [20.0, 30.0])
+def test_an_elbow_bent_at_a_right_angle_is_placed_at_the_bend(sample_parts, short, monkeypatch):
+    from geomark.solid import joints
+
+    prepared, parts = sample_parts
+    bent, elbow, wrist = _bent_arm(parts, prepared.points, short, np.random.default_rng(5))
+    _, found_elbow, found_wrist, flags = joints.arm_joints(bent, 1, prepared.points)
+    # both cues' lengths fit best at the bend: each misses along its own limb
+    assert np.linalg.norm(found_elbow - elbow) < 20.0
+    assert np.linalg.norm(found_wrist - wrist) < 20.0
+    assert not flags
+    # an upper arm's length from the anchor alone reaches sqrt(2 L d) down
+    # the forearm (90-115 mm), and the wrist a forearm on from there
+    monkeypatch.setattr(joints, "ELBOW_BEND", 180.0)
+    _, straight_elbow, straight_wrist, flags = joints.arm_joints(bent, 1, prepared.points)
+    assert np.linalg.norm(straight_elbow - elbow) > 60.0
+    assert np.linalg.norm(straight_wrist - wrist) > 60.0
+    assert flags["wrist"] == (FLAG_CUES_DISAGREE,)
+
+
+def test_the_bent_elbow_is_the_bend_of_a_line_and_none_of_a_straight_one():
+    from geomark.solid.joints import FOREARM, HAND_LENGTH, UPPER_ARM, _bent_elbow
+
+    h = 1700.0
+    upper, fore, hand = UPPER_ARM * h, FOREARM * h, HAND_LENGTH * h
+
+    def polyline(*corners):
+        parts = [np.linspace(a, b, 30, endpoint=False) for a, b in zip(corners[:-1], corners[1:])]
+        line = np.concatenate([*parts, [corners[-1]]])
+        return line, np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))]
+
+    anchor = np.array([0.0, 0.0, 1400.0])
+    # the line starts 40 mm under the anchor; the elbow 20 mm short of an upper arm
+    start, elbow = anchor - [0, 0, 40.0], anchor - [0, 0, upper - 20.0]
+    wrist = elbow - [0, fore, 0]
+    line, along = polyline(start, elbow, wrist - [0, hand, 0])
+    at = _bent_elbow(line, along, anchor, along[-1] - hand, h)
+    assert abs(at - (upper - 20.0 - 40.0)) < 5.0  # the bend, not 90 mm down the forearm
+    # a straight arm is left to the weighing of path lengths
+    line, along = polyline(start, anchor - [0, 0, upper + fore + hand])
+    assert _bent_elbow(line, along, anchor, along[-1] - hand, h) is None
+    # and so is a bent one whose hand (lost short of its end) lies nowhere
+    # near a forearm from a point an upper arm from the anchor
+    short = elbow - [0, 0.4 * fore, 0]
+    line, along = polyline(start, elbow, short - [0, hand, 0])
+    assert _bent_elbow(line, along, anchor, along[-1] - hand, h) is None
+
+
 def test_a_piece_of_the_thigh_beyond_the_hand_does_not_move_the_wrist(sample_parts):
     from geomark.solid.joints import HAND_LENGTH, arm_centre_line, arm_line
 

@@ -192,6 +192,21 @@ FOREARM = 0.179
 #: 15.9 mm). The wrist is still measured from the shoulder's elbow, whose
 #: error is independent of the fingertips'.
 ELBOW_FROM_HAND = 0.3
+#: Those path lengths assume a straight arm. Where it bends at the elbow the
+#: shoulder's cue overshoots down the forearm: UPPER_ARM d more than the arm's
+#: reaches sqrt(2 L d) past a right-angled elbow (L the upper arm; 90 mm for
+#: 18 mm), and the wrist a forearm on from there lies on the hand. An arm
+#: whose chords anchor-elbow and elbow-wrist (the hand's) meet at ELBOW_BEND
+#: degrees or more has its elbow where both lengths fit best instead (the
+#: two spheres about the anchor and the wrist: at a right angle each cue's
+#: error moves the elbow along its own limb only), the wrist measured from
+#: it. Searched every BEND_STEP mm of the line. Chosen on 239 subjects of
+#: the tune population (tune 140 and a third draw of 99): 15-35 degrees
+#: took their mean from 11.226 to 11.18-11.19 mm, 25 the least (11.177;
+#: tune 140 alone 11.135 -> 11.134, the third draw 11.354 -> 11.238);
+#: without the bend test 11.246 (straight arms whose hand cue was off).
+ELBOW_BEND = 25.0
+BEND_STEP = 2.0
 #: A forearm was followed when the centre line reaches this share of its
 #: length beyond the elbow; else the wrist is inferred. A wrist whose centre
 #: line jumps more than FOREARM_GAP of stature on its way from the elbow, or
@@ -622,7 +637,14 @@ def arm_joints(parts, side, points):
     elif step == 0.0:
         flags["elbow"].add(FLAG_INFERRED)
     from_shoulder, from_shoulder_along = elbow, elbow_along
-    elbow_along = _elbow_from_hand(line, along, elbow_along, hand_along, h)
+    bent = _bent_elbow(line, along, shoulder, hand_along, h)
+    if bent is None:
+        elbow_along = _elbow_from_hand(line, along, elbow_along, hand_along, h)
+    else:
+        # at the bend the two cues fix the elbow together: the wrist is
+        # measured from it, not from the shoulder's elbow down the forearm
+        elbow_along = from_shoulder_along = bent
+        from_shoulder = _on_line(line, along, bent)
     elbow = _on_line(line, along, elbow_along)
     # the elbow's section is centred by a circle fit (an arm against the trunk
     # loses its inner side to it), then moved back to the epicondyles
@@ -835,6 +857,28 @@ def _elbow_from_hand(line, along, elbow_along, hand_along, h):
     if step is None or abs(back_along - elbow_along) >= AGREE * h:
         return elbow_along
     return ELBOW_FROM_HAND * back_along + (1 - ELBOW_FROM_HAND) * elbow_along
+
+
+def _bent_elbow(line, along, anchor, hand_along, h):
+    """The elbow's path length along a centre line that bends at it
+    (:data:`ELBOW_BEND`): the line point nearest both to an upper arm's
+    length from the chain's ``anchor`` and to a forearm's from the wrist a
+    hand's length from the fingertips (``hand_along``), their squared misses
+    weighed as :data:`ELBOW_FROM_HAND` weighs the two cues; None where the
+    line does not bend there, or a miss is :data:`AGREE` or more."""
+    if hand_along <= 0:
+        return None
+    at = np.arange(0.0, hand_along, BEND_STEP)
+    points = np.column_stack([np.interp(at, along, line[:, c]) for c in range(3)])
+    hand = _on_line(line, along, hand_along)
+    from_anchor = np.linalg.norm(points - anchor, axis=1) - UPPER_ARM * h
+    from_hand = np.linalg.norm(points - hand, axis=1) - FOREARM * h
+    k = int(np.argmin((1 - ELBOW_FROM_HAND) * from_anchor**2 + ELBOW_FROM_HAND * from_hand**2))
+    if max(abs(from_anchor[k]), abs(from_hand[k])) >= AGREE * h:
+        return None
+    upper, fore = points[k] - anchor, hand - points[k]
+    cos = upper @ fore / (np.linalg.norm(upper) * np.linalg.norm(fore))
+    return float(at[k]) if cos <= np.cos(np.radians(ELBOW_BEND)) else None
 
 
 def _along_the_forearm(forearm, elbow, length):
