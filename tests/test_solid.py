@@ -640,6 +640,11 @@ def test_the_wrist_is_the_narrowest_section_before_the_hand():
     assert wrist_section(along[:4], radii[:4], h) is None
 
 
+def _path_lengths(line):
+    """A polyline's path length at each of its points, from its first."""
+    return np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))]
+
+
 def _tube_along(start, stop, radius, n, rng, *, arc=2 * np.pi):
     """Points on a tube round the segment start-stop (an arc of it facing -y)."""
     start, stop = np.asarray(start, float), np.asarray(stop, float)
@@ -1099,7 +1104,7 @@ def test_the_bent_elbow_is_the_bend_of_a_line_and_none_of_a_straight_one():
     def polyline(*corners):
         parts = [np.linspace(a, b, 30, endpoint=False) for a, b in zip(corners[:-1], corners[1:])]
         line = np.concatenate([*parts, [corners[-1]]])
-        return line, np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))]
+        return line, _path_lengths(line)
 
     anchor = np.array([0.0, 0.0, 1400.0])
     # the line starts 40 mm under the anchor; the elbow 20 mm short of an upper arm
@@ -1164,7 +1169,7 @@ def test_runs_of_the_arms_line_on_the_trunks_surface_are_dropped():
     out = np.column_stack([np.full(5, 2.0), np.linspace(80.0, 140.0, 5), np.full(5, 705.0)])
     k = int(np.searchsorted(-down[:, 2], -705.0))
     line = np.concatenate([down[:k], out, down[k:]])
-    along = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))]
+    along = _path_lengths(line)
     cloud = np.concatenate([arm, strip])
     kept_cloud, kept_line, kept_along = _off_the_trunk(cloud, line, along, trunk, h)
     # the strip's five line points go, and its points with them; the arm,
@@ -1173,12 +1178,12 @@ def test_runs_of_the_arms_line_on_the_trunks_surface_are_dropped():
     assert len(kept_cloud) == len(arm)
     np.testing.assert_array_equal(kept_cloud, arm)
     # the path lengths beyond step straight across where the strip was
-    chord = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(down, axis=0), axis=1))]
+    chord = _path_lengths(down)
     np.testing.assert_allclose(kept_along, chord, atol=1e-9)
     # shorter runs stay (a forearm pressed against the wall for a step or
     # two), and so does a run within an upper arm of the line's start
     short = np.concatenate([down[:k], out[: TRUNK_RUN - 1], down[k:]])
-    short_along = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(short, axis=0), axis=1))]
+    short_along = _path_lengths(short)
     assert len(_off_the_trunk(cloud, short, short_along, trunk, h)[1]) == len(short)
     early = along - along[k] + 0.5 * UPPER_ARM * h
     assert len(_off_the_trunk(cloud, line, early, trunk, h)[1]) == len(line)

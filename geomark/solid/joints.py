@@ -869,7 +869,7 @@ def _bent_elbow(line, along, anchor, hand_along, h):
     if hand_along <= 0:
         return None
     at = np.arange(0.0, hand_along, BEND_STEP)
-    points = np.column_stack([np.interp(at, along, line[:, c]) for c in range(3)])
+    points = _on_line(line, along, at)
     hand = _on_line(line, along, hand_along)
     from_anchor = np.linalg.norm(points - anchor, axis=1) - UPPER_ARM * h
     from_hand = np.linalg.norm(points - hand, axis=1) - FOREARM * h
@@ -891,8 +891,9 @@ def _along_the_forearm(forearm, elbow, length):
 
 
 def _on_line(line, along, at):
-    """The point of a centre line at path length ``at`` (linear between its points)."""
-    return np.array([np.interp(at, along, line[:, c]) for c in range(3)])
+    """The point of a centre line at path length ``at`` (linear between its
+    points): (3,) for a number, (n, 3) for n path lengths."""
+    return np.stack([np.interp(at, along, line[:, c]) for c in range(3)], axis=-1)
 
 
 def arm_centre_line(arm, stature):
